@@ -1,0 +1,13 @@
+"""Batched task worlds of torchrl-sketch (installed as ``torchrl_sketch.envs``)."""
+
+from .base import TaskWorld
+from .craft import CraftEnv, CraftRules, CraftTask, load_craft_rules, parse_craft_map
+
+__all__ = [
+    "TaskWorld",
+    "CraftEnv",
+    "CraftRules",
+    "CraftTask",
+    "load_craft_rules",
+    "parse_craft_map",
+]
