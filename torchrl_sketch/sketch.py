@@ -65,7 +65,7 @@ class SketchEnv(RowResetMixin, EnvBase):
     def __init__(
         self,
         world: TaskWorld,
-        sketches: Mapping[str, Sequence[str]] | None = None,
+        sketches: Mapping[str, Sequence[str]] | Sequence[tuple[str, Sequence[str]]] | None = None,
         symbols: Sequence[str] | None = None,
         max_steps: int = 100,
         max_subtask_steps: int = 15,
@@ -89,9 +89,16 @@ class SketchEnv(RowResetMixin, EnvBase):
         if symbols is None and rules is not None and hasattr(rules, "symbols"):
             symbols = rules.symbols
         self.world = world
-        self.task_names = list(sketches)
-        if len(set(self.task_names)) != len(self.task_names):
-            raise ValueError(f"duplicate task names in {self.task_names}")
+        pairs = (
+            list(sketches.items())
+            if isinstance(sketches, Mapping)
+            else [tuple(p) for p in sketches]
+        )
+        self.task_names = [name for name, _ in pairs]
+        dup = sorted({n for n in self.task_names if self.task_names.count(n) > 1})
+        if dup:
+            raise ValueError(f"duplicate task names {dup} in the sketch table")
+        sketches = dict(pairs)
         for name in self.task_names:
             if name not in world.task_names:
                 raise ValueError(f"unknown task {name!r}; the world's tasks are {world.task_names}")

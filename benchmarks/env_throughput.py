@@ -1,0 +1,131 @@
+"""Environment throughput: batched worlds through the TorchRL API against scalar references.
+
+Random actions, observations computed, auto-resets included. Two ways through the API:
+``step_and_maybe_reset`` in a loop (what collectors do) and ``env.rollout`` (which keeps every
+step, so it also pays for stacking the trajectory). The scalar reference is the plain-Python
+one-env world of ``tests/``, written from the spec, run on one core.
+
+Usage:
+    python benchmarks/env_throughput.py [--env craft] [--batches 1 64 1024 4096 16384] [--seconds 2]
+
+The last line reads ``craft: <N> steps/s at batch 4096, <R>x the scalar reference``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from torchrl_sketch.envs import CraftEnv  # noqa: E402
+
+from torchrl_sketch import SketchEnv  # noqa: E402
+from torchrl_sketch.perf import tune_malloc  # noqa: E402
+
+
+def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32):
+    world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype)
+    return SketchEnv(world) if sketch else world
+
+
+def loop_rate(env, seconds: float) -> float:
+    """Steps per second of ``step_and_maybe_reset`` with uniformly random actions."""
+    B, n = env.batch_size[0], env.action_spec.n
+    g = torch.Generator().manual_seed(0)
+    actions = torch.randint(0, n, (64, B), generator=g)
+    td = env.reset()
+    for i in range(3):  # warm-up
+        td["action"] = actions[i]
+        _, td = env.step_and_maybe_reset(td)
+    steps, start = 0, time.perf_counter()
+    while True:
+        td["action"] = actions[steps % 64]
+        _, td = env.step_and_maybe_reset(td)
+        steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds and steps >= 5:
+            return steps * B / elapsed
+
+
+def rollout_rate(env, seconds: float, length: int = 20) -> float:
+    """Steps per second of ``env.rollout(length)`` with a random policy."""
+    B, n = env.batch_size[0], env.action_spec.n
+    g = torch.Generator().manual_seed(0)
+
+    def policy(td):
+        return td.set("action", torch.randint(0, n, (B,), generator=g))
+
+    env.rollout(2, policy, break_when_any_done=False)
+    steps, start = 0, time.perf_counter()
+    while True:
+        env.rollout(length, policy, break_when_any_done=False)
+        steps += length
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds:
+            return steps * B / elapsed
+
+
+def scalar_craft_rate(seconds: float) -> float:
+    from scalar_craft import ScalarCraft
+
+    rng = random.Random(0)
+    goals = [t.goal for t in CraftEnv(batch_size=[1]).rules.tasks]
+    env = ScalarCraft.generate(rng.choice(goals), rng)
+    steps, start = 0, time.perf_counter()
+    while True:
+        for _ in range(200):
+            _, _, terminated, truncated = env.step(rng.randrange(5))
+            if terminated or truncated:
+                env = ScalarCraft.generate(rng.choice(goals), rng)
+        steps += 200
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds:
+            return steps / elapsed
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", default="craft", choices=["craft"])
+    p.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
+    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    tuned = tune_malloc()
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, malloc tuned: {tuned}")
+
+    ref = scalar_craft_rate(args.seconds)
+    print(f"scalar reference (tests/scalar_craft.py, 1 env, 1 core): {ref:,.0f} steps/s")
+    print(
+        f"{'batch':>7} {'world loop':>14} {'sketch loop':>14} {'sketch rollout':>15} {'x scalar':>9}"
+    )
+    headline = None
+    for b in args.batches:
+        world = loop_rate(make_craft(b, False), args.seconds)
+        sketch = loop_rate(make_craft(b, True), args.seconds)
+        roll = rollout_rate(make_craft(b, True), args.seconds) if b <= 4096 else float("nan")
+        print(
+            f"{b:>7} {world:>14,.0f} {sketch:>14,.0f} {roll:>15,.0f} {world / ref:>8.1f}x",
+            flush=True,
+        )
+        if b == 4096:
+            headline = world
+    if 4096 in args.batches:
+        u8 = loop_rate(make_craft(4096, False, torch.uint8), args.seconds)
+        print(
+            f"batch 4096 with obs_dtype=uint8 (same values, a quarter of the bytes): {u8:,.0f} steps/s"
+        )
+        print(
+            f"craft: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
+        )
+
+
+if __name__ == "__main__":
+    main()
