@@ -99,7 +99,7 @@ def test_sketch_end_mode_rewards_only_when_the_sketch_is_passed():
 
 def test_subtask_cap_forces_stop_and_marks_it():
     env, td = make(max_subtask_steps=3)
-    for i in range(3):
+    for _ in range(3):
         assert not td["force_stop"].item()
         out, td = act(env, td, 2)  # walk left (into the wall eventually)
     assert td["force_stop"].item() and td["subtask_steps"].item() == 3
