@@ -175,6 +175,32 @@ class TaskWorld(RowResetMixin, EnvBase):
         except ValueError:
             raise ValueError(f"unknown task {name!r}; expected one of {self.task_names}") from None
 
+    # ------------------------------------------------------------------ runtime state
+    _state_names: tuple[str, ...] = ("task", "steps")
+
+    def runtime_state(self) -> dict[str, torch.Tensor]:
+        """Every tensor of the running worlds and the generator state (for exact resumption).
+
+        Pass it back with ``env.reset(restore=state)`` (also through ``Collector.reset``).
+        """
+        state = {name: getattr(self, name).clone() for name in self._state_names}
+        state["rng"] = self.rng.get_state()
+        state["task_probs"] = self._task_probs.clone()
+        return state
+
+    def load_runtime_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Restores :meth:`runtime_state` output (shapes must match this env's)."""
+        for name in self._state_names:
+            cur, new = getattr(self, name), state.get(name)
+            if new is None or new.shape != cur.shape:
+                raise ValueError(
+                    f"runtime state {name!r} has shape {None if new is None else tuple(new.shape)}, "
+                    f"expected {tuple(cur.shape)}"
+                )
+            setattr(self, name, new.to(device=cur.device, dtype=cur.dtype).clone())
+        self.rng.set_state(state["rng"])
+        self._task_probs = state["task_probs"].to(self.device).clone()
+
     # ------------------------------------------------------------------ hooks
     def _world_observation_specs(self) -> dict[str, TensorSpec]:
         raise NotImplementedError
@@ -248,6 +274,9 @@ class TaskWorld(RowResetMixin, EnvBase):
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if kwargs.get("restore") is not None:
+            self.load_runtime_state(kwargs["restore"])
+            return self._reset_output(torch.arange(self.num_envs, device=self.device))
         rows = self.reset_rows_from(tensordict)
         if rows.numel():
             task = self.tasks_for(rows, tensordict)

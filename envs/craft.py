@@ -398,6 +398,8 @@ class CraftEnv(TaskWorld):
         torch.Size([8, 5, 1024])
     """
 
+    _state_names = ("task", "steps", "grid", "pos", "dir", "inv")
+
     def __init__(
         self,
         batch_size: int | Sequence[int] | torch.Size = (1,),

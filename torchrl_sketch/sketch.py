@@ -207,7 +207,32 @@ class SketchEnv(RowResetMixin, EnvBase):
             "force_stop": sub >= self.max_subtask_steps,
         }
 
+    _state_names = ("task", "sketch_step", "subtask_steps", "steps")
+
+    def runtime_state(self) -> dict[str, torch.Tensor]:
+        """The world's runtime state plus the sketch pointers (see ``TaskWorld.runtime_state``)."""
+        state = {f"world.{k}": v for k, v in self.world.runtime_state().items()}
+        state.update({name: getattr(self, name).clone() for name in self._state_names})
+        state["task_probs"] = self._task_probs.clone()
+        return state
+
+    def load_runtime_state(self, state: dict[str, torch.Tensor]) -> None:
+        self.world.load_runtime_state(
+            {k[6:]: v for k, v in state.items() if k.startswith("world.")}
+        )
+        for name in self._state_names:
+            cur = getattr(self, name)
+            if state[name].shape != cur.shape:
+                raise ValueError(
+                    f"runtime state {name!r} has shape {tuple(state[name].shape)}, expected {tuple(cur.shape)}"
+                )
+            setattr(self, name, state[name].to(cur.device).clone())
+        self._task_probs = state["task_probs"].to(self.device).clone()
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if kwargs.get("restore") is not None:
+            self.load_runtime_state(kwargs["restore"])
+            return self._reset_output(torch.arange(self.num_envs, device=self.device))
         rows = self.world.reset_rows_from(tensordict)
         if rows.numel():
             if tensordict is not None and "task" in tensordict.keys():

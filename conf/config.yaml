@@ -1,0 +1,23 @@
+# torchrl-sketch training config: `python -m torchrl_sketch.train group=option key=value ...`
+defaults:
+  - env: craft
+  - agent: modular
+  - loss: a2c
+  - optim: rmsprop
+  - curriculum: default
+  - collector: default
+  - eval: default
+  - logger: wandb
+  - recipe: faithful
+  - _self_
+
+seed: 0
+checkpoint:
+  every: 100        # updates between checkpoints (0: none)
+  resume: null      # path of a checkpoint.pt to resume from
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  job:
+    chdir: false

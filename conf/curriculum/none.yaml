@@ -1,0 +1,3 @@
+defaults: [default]
+length_bound: false
+weighting: false

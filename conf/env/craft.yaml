@@ -1,0 +1,9 @@
+# Crafting world (SPEC §3) behind the sketch layer (SPEC §2).
+name: craft
+n_envs: 100            # worlds stepped together
+rules: null            # rules/tasks YAML file; null = the packaged SPEC tables
+tasks: null            # subset of task names to train on; null = all
+max_steps: 100
+max_subtask_steps: 15
+reward_on: goal        # goal | sketch_end
+obs_dtype: float32

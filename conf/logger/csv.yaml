@@ -1,0 +1,2 @@
+backend: csv
+exp_name: sketch

@@ -1,0 +1,3 @@
+name: adam
+lr: 0.001
+max_grad_norm: 1.0

@@ -1,0 +1,68 @@
+"""Task-conditioned critics (paper §3 "decoupled actor-critic", §4.4 ablation).
+
+A critic reads ``observation`` and ``task`` from the tensordict and writes ``state_value``, so
+TorchRL's value estimators (GAE, TD(lambda)) use it unchanged, ``next`` states included.
+
+Variants:
+    ``task+state``: one linear function of the state features per task (default);
+    ``state``: one linear function of the state shared by all tasks;
+    ``task``: one scalar per task;
+    ``none``: a single scalar.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+__all__ = ["CRITICS", "TaskCritic", "make_critic"]
+
+CRITICS = ("task+state", "state", "task", "none")
+
+
+class TaskCritic(nn.Module):
+    """Value ``c_tau(s)`` of the chosen variant, ``(N, 1)`` from ``(N, in_dim)`` and ``(N,)``."""
+
+    def __init__(self, variant: str, in_dim: int, n_tasks: int) -> None:
+        super().__init__()
+        if variant not in CRITICS:
+            raise ValueError(f"critic variant {variant!r} unknown; expected one of {list(CRITICS)}")
+        self.variant, self.in_dim, self.n_tasks = variant, in_dim, n_tasks
+        rows = n_tasks if variant in ("task+state", "task") else 1
+        cols = in_dim if variant in ("task+state", "state") else 0
+        self.weight = nn.Parameter(torch.zeros(rows, cols))
+        self.bias = nn.Parameter(torch.zeros(rows))
+
+    def forward(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        batch = observation.shape[:-1]
+        x = observation.reshape(-1, observation.shape[-1]).float()
+        t = task.reshape(-1).long()
+        if self.variant == "task+state":  # all tasks at once (one matmul), then the row's own
+            values = torch.addmm(self.bias, x, self.weight.t()).gather(1, t[:, None]).squeeze(1)
+        elif self.variant == "state":
+            values = x @ self.weight[0] + self.bias[0]
+        elif self.variant == "task":
+            values = self.bias[t]
+        else:
+            values = self.bias[0].expand(x.shape[0])
+        return values.reshape(*batch, 1)
+
+
+def make_critic(
+    variant: str,
+    in_dim: int,
+    n_tasks: int,
+    in_keys: tuple[str, str] = ("observation", "task"),
+    out_key: str = "state_value",
+) -> TensorDictModule:
+    """The task critic as a TensorDictModule reading ``in_keys`` and writing ``out_key``.
+
+    Examples:
+        >>> critic = make_critic("task+state", in_dim=1024, n_tasks=10)
+        >>> critic.in_keys, critic.out_keys
+        (['observation', 'task'], ['state_value'])
+    """
+    return TensorDictModule(
+        TaskCritic(variant, in_dim, n_tasks), in_keys=list(in_keys), out_keys=[out_key]
+    )

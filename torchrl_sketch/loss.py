@@ -1,0 +1,201 @@
+"""Decoupled actor-critic loss of the modular agent (Andreas, Klein & Levine 2017, eq. 2-3).
+
+For a batch of transitions ``i`` of tasks ``tau_i`` run by subpolicies ``b_i``:
+
+    actor  (eq. 2):  - mean_i  log pi_{b_i}(a_i | s_i) * (q_i - c_{tau_i}(s_i))
+    critic (eq. 3):    mean_i  (q_i - c_{tau_i}(s_i))^2
+    entropy bonus:   - 0.001 * mean_i  H(pi_{b_i}(. | s_i))
+
+``q_i`` is the discounted return from step ``i`` (GAE with lambda = 1, gamma = 0.9 by default,
+through TorchRL's value estimators, so any of them can be swapped in). Transitions whose action
+the environment replaced by a forced STOP (``force_stop``) are left out of every term.
+
+With ``clip_epsilon`` set the actor term becomes PPO's clipped surrogate (importance ratio
+against the behaviour ``action_log_prob``), for the multi-epoch "improved" recipe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import ValueEstimators, default_value_kwargs
+from torchrl.objectives.value import GAE, TD0Estimator, TD1Estimator, TDLambdaEstimator
+
+__all__ = ["SketchActorCriticLoss"]
+
+_ESTIMATORS = {
+    ValueEstimators.GAE: GAE,
+    ValueEstimators.TD1: TD1Estimator,
+    ValueEstimators.TD0: TD0Estimator,
+    ValueEstimators.TDLambda: TDLambdaEstimator,
+}
+
+
+class SketchActorCriticLoss(LossModule):
+    """Policy-gradient loss with task-conditioned critics (paper eq. 2-3).
+
+    Args:
+        actor_network: a probabilistic actor (e.g. :func:`torchrl_sketch.policy.make_actor`).
+        critic_network: a critic writing ``state_value`` (e.g. :func:`torchrl_sketch.critic.make_critic`).
+        entropy_coef: weight of the entropy bonus (0.001 in the authors' code).
+        critic_coef: weight of the squared critic error.
+        clip_epsilon: ``None`` for the plain policy gradient (the paper); a float for PPO's
+            clipped surrogate.
+        gamma, lmbda: defaults of the value estimator (0.9 and 1.0: the discounted return).
+
+    Returns (forward): a TensorDict with ``loss_actor``, ``loss_critic``, ``loss_entropy`` and
+    diagnostics (``entropy``, ``advantage_mean``, ``n_trained``).
+
+    Examples:
+        >>> from torchrl_sketch import SketchEnv
+        >>> from torchrl_sketch.envs import CraftEnv
+        >>> from torchrl_sketch.policy import SketchPolicy, make_actor
+        >>> from torchrl_sketch.critic import make_critic
+        >>> env = SketchEnv(CraftEnv(batch_size=[4]))
+        >>> actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions))
+        >>> loss = SketchActorCriticLoss(actor, make_critic("task+state", 1024, 10))
+        >>> data = env.rollout(10, actor, break_when_any_done=False)
+        >>> out = loss(data)
+        >>> sorted(k for k in out.keys() if k.startswith("loss_"))
+        ['loss_actor', 'loss_critic', 'loss_entropy']
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Keys read by the loss; change them with :meth:`set_keys`."""
+
+        advantage: NestedKey = "advantage"
+        value_target: NestedKey = "value_target"
+        value: NestedKey = "state_value"
+        action: NestedKey = "action"
+        sample_log_prob: NestedKey = "action_log_prob"
+        force_stop: NestedKey = "force_stop"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    default_value_estimator = ValueEstimators.GAE
+    out_keys = ["loss_actor", "loss_critic", "loss_entropy"]
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        critic_network: TensorDictModule,
+        *,
+        entropy_coef: float = 0.001,
+        critic_coef: float = 1.0,
+        clip_epsilon: float | None = None,
+        gamma: float = 0.9,
+        lmbda: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self._in_keys = None
+        self.actor_network = actor_network
+        self.critic_network = critic_network
+        self.entropy_coef = float(entropy_coef)
+        self.critic_coef = float(critic_coef)
+        if clip_epsilon is not None and not 0 < clip_epsilon < 1:
+            raise ValueError(f"clip_epsilon={clip_epsilon} must be in (0, 1) or None")
+        self.clip_epsilon = clip_epsilon
+        self._gamma, self._lmbda = float(gamma), float(lmbda)
+
+    # ------------------------------------------------------------------ keys & estimator
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        if self._value_estimator is not None:
+            self._value_estimator.set_keys(
+                advantage=self.tensor_keys.advantage,
+                value_target=self.tensor_keys.value_target,
+                value=self.tensor_keys.value,
+                reward=self.tensor_keys.reward,
+                done=self.tensor_keys.done,
+                terminated=self.tensor_keys.terminated,
+            )
+        self._in_keys = None
+
+    @property
+    def in_keys(self):
+        if self._in_keys is None:
+            keys = [
+                self.tensor_keys.action,
+                self.tensor_keys.force_stop,
+                ("next", self.tensor_keys.reward),
+                ("next", self.tensor_keys.done),
+                ("next", self.tensor_keys.terminated),
+                *self.actor_network.in_keys,
+                *self.critic_network.in_keys,
+                *[("next", k) for k in self.critic_network.in_keys],
+            ]
+            self._in_keys = list(dict.fromkeys(keys))
+        return self._in_keys
+
+    @in_keys.setter
+    def in_keys(self, value):
+        self._in_keys = value
+
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams):
+        """Builds the advantage estimator (default: GAE with the loss's gamma and lambda)."""
+        value_type = self.default_value_estimator if value_type is None else value_type
+        if value_type not in _ESTIMATORS:
+            raise ValueError(
+                f"value estimator {value_type} unsupported; expected one of {list(_ESTIMATORS)}"
+            )
+        hp = dict(default_value_kwargs(value_type))
+        hp["gamma"] = self._gamma
+        if "lmbda" in hp:
+            hp["lmbda"] = self._lmbda
+        hp.update(hyperparams)
+        hp.pop("differentiable", None)
+        self._value_estimator = _ESTIMATORS[value_type](value_network=self.critic_network, **hp)
+        self.value_type = value_type
+        self._forward_value_estimator_keys()
+        return self
+
+    # ------------------------------------------------------------------ loss
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        keys = self.tensor_keys
+        advantage = tensordict.get(keys.advantage, None)
+        if advantage is None:
+            with torch.no_grad():
+                self.value_estimator(tensordict)
+            advantage = tensordict.get(keys.advantage)
+        value_target = tensordict.get(keys.value_target)
+        force = tensordict.get(keys.force_stop, None)
+        mask = torch.ones(advantage.shape[:-1], dtype=torch.bool, device=advantage.device)
+        if force is not None:
+            mask = ~force.reshape(mask.shape)
+        n = mask.sum().clamp_min(1)
+
+        def mean(x: torch.Tensor) -> torch.Tensor:
+            return (x.reshape(mask.shape) * mask).sum() / n
+
+        dist = self.actor_network.get_dist(tensordict)
+        action = tensordict.get(keys.action)
+        log_prob = dist.log_prob(action)
+        adv = advantage.detach().reshape(log_prob.shape)
+        if self.clip_epsilon is None:
+            loss_actor = -mean(log_prob * adv)  # eq. 2
+        else:
+            ratio = (log_prob - tensordict.get(keys.sample_log_prob).reshape(log_prob.shape)).exp()
+            clipped = ratio.clamp(1 - self.clip_epsilon, 1 + self.clip_epsilon)
+            loss_actor = -mean(torch.minimum(ratio * adv, clipped * adv))
+        entropy = mean(dist.entropy())
+        value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
+        loss_critic = self.critic_coef * mean((value - value_target.detach()).pow(2))  # eq. 3
+        return TensorDict(
+            {
+                "loss_actor": loss_actor,
+                "loss_critic": loss_critic,
+                "loss_entropy": -self.entropy_coef * entropy,
+                "entropy": entropy.detach(),
+                "advantage_mean": mean(adv).detach(),
+                "n_trained": n.detach().float(),
+            },
+            batch_size=[],
+        )

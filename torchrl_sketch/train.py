@@ -1,0 +1,51 @@
+"""Hydra CLI: ``python -m torchrl_sketch.train env=craft agent=modular seed=3 ...``.
+
+Config groups live in ``conf/`` (env, agent, loss, optim, curriculum, collector, eval, logger,
+recipe). Each run writes its outputs (checkpoint, learning curve, logs) to Hydra's run folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_sketch.perf import tune_malloc
+from torchrl_sketch.trainer import Trainer
+
+CONF = str(Path(__file__).resolve().parents[1] / "conf")
+
+
+def format_table(names: list[str], values: list[float]) -> str:
+    width = max(len(n) for n in names)
+    lines = [f"{'task':<{width}}  completion"]
+    lines += [f"{n:<{width}}  {v:10.3f}" for n, v in zip(names, values)]
+    lines.append(f"{'mean':<{width}}  {sum(values) / len(values):10.3f}")
+    return "\n".join(lines)
+
+
+@hydra.main(config_path=CONF, config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    tune_malloc()
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    trainer = Trainer(OmegaConf.to_container(cfg, resolve=True), run_dir=run_dir, progress=True)
+    summary = trainer.train()
+    per_task = trainer.evaluate()
+    trainer.history.append({**summary["history"][-1], "per_task": dict(zip(trainer.env.task_names, per_task.tolist())),
+                            "completion": float(per_task.mean())} if summary["history"] else
+                           {"episodes": trainer.episodes, "completion": float(per_task.mean()),
+                            "per_task": dict(zip(trainer.env.task_names, per_task.tolist()))})  # fmt: skip
+    curve = trainer.plot()
+    print(format_table(trainer.env.task_names, per_task.tolist()))
+    print(
+        f"updates {summary['updates']}, episodes {summary['episodes']}, env steps {summary['frames']}, "
+        f"{summary['minutes']:.1f} min, {summary['fps']:,.0f} env steps/s; outputs in {run_dir}"
+        + (f" (learning curve: {curve.name})" if curve else "")
+    )
+    return float(per_task.mean())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,458 @@
+"""Training loop of the modular agent (Andreas, Klein & Levine 2017, Algorithms 1-2).
+
+Reads top to bottom: build the world and the sketch layer, the subpolicies, the task critics,
+the loss, the curriculum and the collector; then repeat: collect ``frames_per_batch``
+transitions, feed the episodes to the curriculum (which sets the task distribution of the next
+batch), take the gradient steps, evaluate, log and checkpoint.
+
+Checkpoints hold everything needed to resume exactly (parameters, optimizer, curriculum, RNG
+states, the running worlds, counters) and are written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_sketch.critic import make_critic
+from torchrl_sketch.curriculum import CurriculumSampler
+from torchrl_sketch.envs import CraftEnv
+from torchrl_sketch.loss import SketchActorCriticLoss
+from torchrl_sketch.policy import SketchPolicy, make_actor
+from torchrl_sketch.sketch import SketchEnv
+
+__all__ = [
+    "Trainer",
+    "TrainingDiverged",
+    "CheckpointError",
+    "ENVS",
+    "AGENTS",
+    "FORMAT_VERSION",
+    "evaluate",
+]
+
+FORMAT_VERSION = 1
+ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv}
+AGENTS = ("modular",)
+OPTIMIZERS = ("rmsprop", "adam")
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite; the last good checkpoint is left in place."""
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be loaded into this run (and why)."""
+
+
+def _get(cfg: Mapping, path: str, default: Any = None) -> Any:
+    node: Any = cfg
+    for part in path.split("."):
+        if not isinstance(node, Mapping) or part not in node or node[part] is None:
+            return default
+        node = node[part]
+    return node
+
+
+def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv:
+    name = _get(cfg, "env.name", "craft")
+    if name not in ENVS:
+        raise ValueError(f"unknown env {name!r}; valid envs: {sorted(ENVS)}")
+    dtype = getattr(torch, _get(cfg, "env.obs_dtype", "float32"))
+    return ENVS[name](batch_size=[batch], rules=_get(cfg, "env.rules"), seed=seed, obs_dtype=dtype)
+
+
+def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
+    world = make_world(cfg, batch, seed)
+    tasks = _get(cfg, "env.tasks")
+    sketches = world.rules.sketches
+    if tasks is not None:
+        unknown = [t for t in tasks if t not in sketches]
+        if unknown:
+            raise ValueError(f"unknown task(s) {unknown}; this world's tasks: {list(sketches)}")
+        sketches = {t: sketches[t] for t in tasks}
+    return SketchEnv(
+        world,
+        sketches,
+        max_steps=_get(cfg, "env.max_steps", 100),
+        max_subtask_steps=_get(cfg, "env.max_subtask_steps", 15),
+        reward_on=_get(cfg, "env.reward_on", "goal"),
+    )
+
+
+@torch.no_grad()
+def evaluate(
+    env: SketchEnv, actor: nn.Module, episodes_per_task: int, max_steps: int = 100_000
+) -> torch.Tensor:
+    """Task completion of ``actor`` (sampling its actions): mean final reward per task.
+
+    Runs every row of ``env`` until each task has ``episodes_per_task`` finished episodes
+    (tasks uniformly drawn at resets, the rows of the rarest tasks first).
+    """
+    n_tasks = len(env.task_names)
+    wins = torch.zeros(n_tasks)
+    count = torch.zeros(n_tasks)
+    env.task_probs = torch.ones(n_tasks)
+    td = env.reset()
+    with set_exploration_type(ExplorationType.RANDOM):
+        for _ in range(max_steps):
+            td = actor(td)
+            data, td = env.step_and_maybe_reset(td)
+            done = data["next", "done"].reshape(-1)
+            if done.any():
+                task = data["task"][done].cpu()
+                count.index_add_(0, task, torch.ones(task.numel()))
+                wins.index_add_(0, task, data["next", "reward"].reshape(-1)[done].cpu())
+                short = (count < episodes_per_task).float()
+                if short.sum() == 0:
+                    break
+                env.task_probs = short
+    return wins / count.clamp_min(1)
+
+
+class Trainer:
+    """The modular agent's trainer; ``cfg`` is the Hydra config (or an equivalent mapping).
+
+    Examples:
+        >>> trainer = Trainer({"env": {"n_envs": 8}, "collector": {"frames_per_batch": 80, "max_updates": 2},
+        ...                    "eval": {"every": 0}, "logger": {"backend": "none"}}, run_dir=None)
+        >>> summary = trainer.train()
+        >>> summary["updates"]
+        2
+    """
+
+    def __init__(
+        self, cfg: Mapping, run_dir: str | Path | None = None, progress: bool = False
+    ) -> None:
+        self.cfg = cfg
+        agent = _get(cfg, "agent.name", "modular")
+        if agent not in AGENTS:
+            raise ValueError(f"unknown agent {agent!r}; valid agents: {list(AGENTS)}")
+        self.seed = int(_get(cfg, "seed", 0))
+        torch.manual_seed(self.seed)
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.progress = progress
+        n_envs = int(_get(cfg, "env.n_envs", 100))
+        self.frames_per_batch = int(_get(cfg, "collector.frames_per_batch", 2000))
+        if self.frames_per_batch % n_envs:
+            raise ValueError(
+                f"collector.frames_per_batch={self.frames_per_batch} must be a multiple of env.n_envs={n_envs}"
+            )
+        # world, sketch layer, agent pieces
+        self.env = make_sketch_env(cfg, n_envs, self.seed)
+        env = self.env
+        obs_dim = env.observation_spec["observation"].shape[-1]
+        self.policy = SketchPolicy(
+            env.symbols,
+            obs_dim,
+            env.n_actions,
+            hidden=int(_get(cfg, "agent.hidden", 128)),
+            stop_bias=float(_get(cfg, "agent.stop_bias", -3.0)),
+            first_layer=_get(cfg, "agent.first_layer", "dense"),
+        )
+        self.actor = make_actor(self.policy)
+        self.critic = make_critic(
+            _get(cfg, "agent.critic", "task+state"), obs_dim, len(env.task_names)
+        )
+        self.loss = SketchActorCriticLoss(
+            self.actor,
+            self.critic,
+            entropy_coef=float(_get(cfg, "loss.entropy_coef", 0.001)),
+            critic_coef=float(_get(cfg, "loss.critic_coef", 1.0)),
+            clip_epsilon=_get(cfg, "loss.clip_epsilon"),
+            gamma=float(_get(cfg, "loss.gamma", 0.9)),
+            lmbda=float(_get(cfg, "loss.lmbda", 1.0)),
+        )
+        self.loss.make_value_estimator()
+        self.epochs = int(_get(cfg, "loss.epochs", 1))
+        self.minibatches = int(_get(cfg, "loss.minibatches", 1))
+        params = list(self.policy.parameters()) + list(self.critic.parameters())
+        opt, lr = _get(cfg, "optim.name", "rmsprop"), float(_get(cfg, "optim.lr", 1e-3))
+        if opt == "rmsprop":
+            self.optim = torch.optim.RMSprop(
+                params, lr=lr, alpha=float(_get(cfg, "optim.alpha", 0.99))
+            )
+        elif opt == "adam":
+            self.optim = torch.optim.Adam(params, lr=lr)
+        else:
+            raise ValueError(f"unknown optimizer {opt!r}; valid: {list(OPTIMIZERS)}")
+        self.max_grad_norm = float(_get(cfg, "optim.max_grad_norm", 1.0))
+        self.params = params
+        cur = _get(cfg, "curriculum", {}) or {}
+        self.curriculum = CurriculumSampler(
+            env.sketch_len.tolist(),
+            r_good=float(cur.get("r_good", 0.8)),
+            window=int(cur.get("window", 200)),
+            min_episodes=int(cur.get("min_episodes", 50)),
+            length_bound=bool(cur.get("length_bound", True)),
+            weighting=bool(cur.get("weighting", True)),
+            task_names=env.task_names,
+        )
+        env.task_probs = self.curriculum.probs()
+        self.eval_every = int(_get(cfg, "eval.every", 50))
+        self.eval_episodes = int(_get(cfg, "eval.episodes_per_task", 100))
+        self.eval_envs = int(_get(cfg, "eval.n_envs", 500))
+        self.ckpt_every = int(_get(cfg, "checkpoint.every", 0))
+        self.max_updates = _get(cfg, "collector.max_updates")
+        self.max_frames = _get(cfg, "collector.max_frames")
+        self.max_episodes = _get(cfg, "collector.max_episodes")
+        self.max_minutes = _get(cfg, "collector.max_minutes")
+        self.target = _get(cfg, "eval.target_completion")
+        self.updates = self.frames = self.episodes = 0
+        self.elapsed = 0.0
+        self.history: list[dict[str, Any]] = []
+        self.last_good: Path | None = None
+        self.logger = self._make_logger()
+        self.collector = Collector(
+            self.env,
+            self.actor,
+            frames_per_batch=self.frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
+        )
+        resume = _get(cfg, "checkpoint.resume")
+        if resume:
+            self.load_checkpoint(resume)
+
+    # ------------------------------------------------------------------ logging
+    def _make_logger(self):
+        backend = _get(self.cfg, "logger.backend", "none")
+        if backend == "none" or self.run_dir is None:
+            if backend not in ("none", "csv", "wandb"):
+                raise ValueError(f"unknown logger {backend!r}; valid: ['wandb', 'csv', 'none']")
+            return None
+        from torchrl.record.loggers import CSVLogger, WandbLogger
+
+        name = _get(self.cfg, "logger.exp_name", "sketch")
+        if backend == "csv":
+            return CSVLogger(exp_name=name, log_dir=str(self.run_dir / "logs"))
+        if backend == "wandb":
+            os.environ.setdefault("WANDB_SILENT", "true")
+            return WandbLogger(
+                exp_name=name,
+                offline=_get(self.cfg, "logger.mode", "offline") == "offline",
+                save_dir=str(self.run_dir),
+                project=_get(self.cfg, "logger.project", "torchrl-sketch"),
+            )
+        raise ValueError(f"unknown logger {backend!r}; valid: ['wandb', 'csv', 'none']")
+
+    def _log(self, values: Mapping[str, float]) -> None:
+        if self.logger is not None:
+            for k, v in values.items():
+                self.logger.log_scalar(k, float(v), step=self.frames)
+
+    # ------------------------------------------------------------------ one update
+    def _update(self, batch: TensorDictBase) -> dict[str, float]:
+        with torch.no_grad():
+            self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
+        flat = batch.reshape(-1)
+        n = flat.numel()
+        stats: dict[str, float] = {}
+        for _ in range(self.epochs):
+            order = torch.randperm(n) if self.minibatches > 1 else torch.arange(n)
+            for chunk in order.chunk(self.minibatches):
+                out = self.loss(flat[chunk])
+                total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
+                if not torch.isfinite(total):
+                    bad = {k: float(v) for k, v in out.items()}
+                    raise TrainingDiverged(
+                        f"non-finite loss at update {self.updates + 1} ({bad}); the last good "
+                        f"checkpoint is {self.last_good or 'none (no checkpoint written yet)'}"
+                    )
+                self.optim.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = nn.utils.clip_grad_norm_(self.params, self.max_grad_norm)
+                self.optim.step()
+        stats = {k: float(v.detach()) for k, v in out.items()}
+        stats["grad_norm"] = float(grad_norm)
+        return stats
+
+    # ------------------------------------------------------------------ main loop
+    def _done(self) -> bool:
+        return (
+            (self.max_updates is not None and self.updates >= self.max_updates)
+            or (self.max_frames is not None and self.frames >= self.max_frames)
+            or (self.max_episodes is not None and self.episodes >= self.max_episodes)
+            or (self.max_minutes is not None and self.elapsed >= 60 * self.max_minutes)
+        )
+
+    def evaluate(self) -> torch.Tensor:
+        """Per-task completion now, on fresh worlds, without touching the training RNG streams."""
+        with torch.random.fork_rng():
+            torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
+            env = make_sketch_env(self.cfg, self.eval_envs, self.seed + 7919 * (self.updates + 1))
+            return evaluate(env, self.actor, self.eval_episodes)
+
+    def train(self) -> dict[str, Any]:
+        """Trains until a stop criterion (updates, frames, episodes, minutes, target) holds."""
+        from tqdm.auto import tqdm
+
+        total = self.max_updates if self.max_updates is not None else None
+        bar = tqdm(
+            total=total,
+            initial=self.updates,
+            disable=not self.progress,
+            unit="upd",
+            dynamic_ncols=True,
+        )
+        completion = float("nan")
+        start = time.perf_counter() - self.elapsed
+        iterator = iter(self.collector)
+        while not self._done():
+            batch = next(iterator)
+            self.frames += batch.numel()
+            self.episodes += self.curriculum.update(batch)
+            self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
+            stats = self._update(batch)
+            self.updates += 1
+            self.elapsed = time.perf_counter() - start
+            row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
+                   "minutes": self.elapsed / 60, "l_max": self.curriculum.l_max}  # fmt: skip
+            if self.eval_every and self.updates % self.eval_every == 0:
+                per_task = self.evaluate()
+                completion = float(per_task.mean())
+                row["completion"] = completion
+                row["per_task"] = dict(zip(self.env.task_names, per_task.tolist()))
+                self._log(
+                    {
+                        "eval/completion": completion,
+                        **{f"eval/{k}": v for k, v in row["per_task"].items()},
+                    }
+                )
+                self.history.append(row)
+                self.plot()
+            self._log({**{f"train/{k}": v for k, v in stats.items()}, **self.curriculum.log_dict(),
+                       "train/episodes": self.episodes, "train/fps": self.frames / max(self.elapsed, 1e-9)})  # fmt: skip
+            bar.update(1)
+            bar.set_postfix(eps=self.episodes, l_max=self.curriculum.l_max, completion=f"{completion:.2f}",
+                            fps=f"{self.frames / max(self.elapsed, 1e-9):,.0f}")  # fmt: skip
+            if self.ckpt_every and self.run_dir is not None and self.updates % self.ckpt_every == 0:
+                self.save_checkpoint(self.run_dir / "checkpoint.pt")
+            if self.target is not None and completion >= float(self.target):
+                break
+        bar.close()
+        if self.run_dir is not None and self.ckpt_every:
+            self.save_checkpoint(self.run_dir / "checkpoint.pt")
+        return {
+            "updates": self.updates,
+            "frames": self.frames,
+            "episodes": self.episodes,
+            "minutes": self.elapsed / 60,
+            "completion": completion,
+            "fps": self.frames / max(self.elapsed, 1e-9),
+            "history": self.history,
+        }
+
+    # ------------------------------------------------------------------ plots
+    def plot(self) -> Path | None:
+        """Writes ``learning_curve.png`` (completion per task and mean against episodes)."""
+        if self.run_dir is None or not self.history:
+            return None
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        x = [h["episodes"] for h in self.history]
+        for name in self.env.task_names:
+            ax.plot(x, [h["per_task"][name] for h in self.history], lw=1, alpha=0.6, label=name)
+        ax.plot(x, [h["completion"] for h in self.history], "k-", lw=2.5, label="mean")
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel("task completion")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="lower right")
+        ax.set_title("modular agent, crafting world")
+        fig.tight_layout()
+        path = self.run_dir / "learning_curve.png"
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return path
+
+    # ------------------------------------------------------------------ checkpoints
+    def _identity(self) -> dict[str, Any]:
+        return {
+            "format_version": FORMAT_VERSION,
+            "world": _get(self.cfg, "env.name", "craft"),
+            "symbols": list(self.env.symbols),
+            "task_names": list(self.env.task_names),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            **self._identity(),
+            "policy": self.policy.state_dict(),
+            "critic": self.critic.state_dict(),
+            "optim": self.optim.state_dict(),
+            "curriculum": self.curriculum.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "env": self.env.runtime_state(),
+            "counters": {
+                "updates": self.updates,
+                "frames": self.frames,
+                "episodes": self.episodes,
+                "elapsed": self.elapsed,
+            },  # fmt: skip
+            "history": self.history,
+        }
+
+    def save_checkpoint(self, path: str | Path) -> Path:
+        """Writes a checkpoint atomically (a temporary file, then a rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, path)
+        self.last_good = path
+        return path
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        """Resumes from ``path`` (``weights_only``); raises :class:`CheckpointError` if it does not fit."""
+        path = Path(path)
+        if not path.is_file():
+            raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+        try:
+            state = torch.load(path, weights_only=True)
+        except Exception as err:  # truncated or not a checkpoint at all
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} cannot be read ({type(err).__name__}: {err})"
+            ) from err
+        if not isinstance(state, dict) or "format_version" not in state:
+            raise CheckpointError(f"{str(path)!r} is not a torchrl-sketch checkpoint")
+        mine = self._identity()
+        for key in ("format_version", "world", "symbols", "task_names"):
+            if state.get(key) != mine[key]:
+                raise CheckpointError(
+                    f"checkpoint {str(path)!r} has {key}={state.get(key)!r}, this run has {mine[key]!r}"
+                )
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        self.optim.load_state_dict(state["optim"])
+        self.curriculum.load_state_dict(state["curriculum"])
+        torch.set_rng_state(state["torch_rng"])
+        self.collector.reset(restore=state["env"])
+        c = state["counters"]
+        self.updates, self.frames, self.episodes, self.elapsed = (
+            c["updates"],
+            c["frames"],
+            c["episodes"],
+            c["elapsed"],
+        )
+        self.history = list(state.get("history", []))
+        self.last_good = path
+
+
+def finite(x: float) -> bool:
+    return not (math.isnan(x) or math.isinf(x))
