@@ -264,7 +264,7 @@ class Trainer:
                 out = self.loss(flat[chunk])
                 total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
                 if not torch.isfinite(total):
-                    bad = {k: float(v) for k, v in out.items()}
+                    bad = {k: float(v.detach()) for k, v in out.items()}
                     raise TrainingDiverged(
                         f"non-finite loss at update {self.updates + 1} ({bad}); the last good "
                         f"checkpoint is {self.last_good or 'none (no checkpoint written yet)'}"
