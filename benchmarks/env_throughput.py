@@ -89,18 +89,9 @@ def scalar_craft_rate(seconds: float) -> float:
             return steps / elapsed
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--env", default="craft", choices=["craft"])
-    p.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
-    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    args = p.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    tuned = tune_malloc()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, malloc tuned: {tuned}")
-
+def craft_main(args) -> None:
+    if args.batches is None:
+        args.batches = [1, 64, 1024, 4096, 16384]
     ref = scalar_craft_rate(args.seconds)
     print(f"scalar reference (tests/scalar_craft.py, 1 env, 1 core): {ref:,.0f} steps/s")
     print(
@@ -125,6 +116,27 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"craft: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
         )
+
+
+WORLDS = ("craft", "maze", "cliff")  # each has a ``<world>_main(args)`` in this file
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", default="craft", choices=WORLDS)
+    p.add_argument("--batches", type=int, nargs="+", default=None,
+                   help="batch sizes (default per world; craft/maze: 1 64 1024 4096 16384)")  # fmt: skip
+    p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    tuned = tune_malloc()
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, malloc tuned: {tuned}")
+    runner = globals().get(f"{args.env}_main")
+    if runner is None:
+        raise SystemExit(f"--env {args.env!r}: this world's benchmark is not written yet")
+    runner(args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,74 @@
+"""Modular agent on the 10 crafting tasks (paper Table 1, "multitask" column).
+
+Trains with a Hydra recipe until a target completion or a time budget, then evaluates every
+task on at least 500 fresh episodes and prints the per-task table, the episodes used, the
+wall-clock and the end-to-end env steps per second.
+
+Usage:
+    python benchmarks/craft_multitask.py [--recipe faithful|fast] [--minutes 30] [--target 0.89]
+        [overrides ...]
+
+Extra arguments are Hydra overrides (e.g. ``env.n_envs=200 seed=1``). The last line reads
+``craft multitask: mean completion <M> after <E> episodes in <T> min``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from torchrl_sketch.perf import tune_malloc
+from torchrl_sketch.train import CONF, format_table
+from torchrl_sketch.trainer import Trainer, evaluate, make_sketch_env
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--recipe", default="faithful")
+    p.add_argument("--minutes", type=float, default=30.0, help="training time budget")
+    p.add_argument("--target", type=float, default=0.89, help="stop once the periodic eval reaches it")
+    p.add_argument("--eval-episodes", type=int, default=500, help="final evaluation episodes per task")
+    p.add_argument("--out", default="outputs/bench_craft_multitask")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("overrides", nargs="*")
+    args = p.parse_args(argv)
+    tune_malloc()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[f"recipe={args.recipe}", f"seed={args.seed}", "logger=csv",
+                       f"collector.max_minutes={args.minutes}", f"eval.target_completion={args.target}",
+                       "collector.max_episodes=null", *args.overrides],  # fmt: skip
+        )
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    out = Path(args.out) / args.recipe
+    trainer = Trainer(cfg, run_dir=out, progress=True)
+    start = time.perf_counter()
+    summary = trainer.train()
+    train_minutes = (time.perf_counter() - start) / 60
+    final_env = make_sketch_env(cfg, 1000, args.seed + 12345)
+    per_task = evaluate(final_env, trainer.actor, args.eval_episodes).tolist()
+    mean = sum(per_task) / len(per_task)
+    trainer.history.append({"episodes": trainer.episodes, "completion": mean, "per_task": dict(zip(trainer.env.task_names, per_task))})
+    trainer.plot()
+    print(format_table(trainer.env.task_names, per_task))
+    print(
+        f"recipe {args.recipe}: {summary['updates']} updates, {summary['episodes']:,} episodes, "
+        f"{summary['frames']:,} env steps in {train_minutes:.1f} min ({summary['fps']:,.0f} env steps/s end to end, "
+        f"evaluations included); final evaluation: {args.eval_episodes} episodes per task"
+    )
+    result = {"recipe": args.recipe, "mean": mean, "per_task": dict(zip(trainer.env.task_names, per_task)),
+              "episodes": summary["episodes"], "frames": summary["frames"], "minutes": train_minutes,
+              "fps": summary["fps"], "history": trainer.history}  # fmt: skip
+    (out / "result.json").write_text(json.dumps(result, indent=1))
+    print(f"craft multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min")
+    return result
+
+
+if __name__ == "__main__":
+    main()
