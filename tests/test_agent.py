@@ -52,6 +52,48 @@ def test_routing_matches_each_subpolicy_alone_and_sparse_equals_dense():
     assert torch.allclose(m.b2[:, -1], torch.full((3,), -3.0))  # STOP bias
 
 
+@pytest.mark.parametrize("variant", ["task+state", "state"])
+def test_sparse_critic_equals_dense_and_uint8_observations(variant):
+    torch.manual_seed(2)
+    dense = make_critic(variant, 12, 3)
+    sparse = make_critic(variant, 12, 3, sparse=True)
+    with torch.no_grad():
+        dense.module.weight.normal_()
+        dense.module.bias.normal_()
+    sparse.load_state_dict(dense.state_dict())
+    obs = ((torch.rand(40, 12) > 0.6) * torch.randint(1, 4, (40, 12))).to(torch.uint8)
+    obs[3] = 0  # a row without any feature
+    td = TensorDict({"observation": obs, "task": torch.randint(0, 3, (40,))}, batch_size=[40])
+    want = dense(td.clone())["state_value"]
+    got = sparse(td.clone())["state_value"]
+    assert got.shape == (40, 1) and torch.allclose(got, want, atol=1e-5)
+    got.sum().backward()
+    want.sum().backward()  # accumulates into the dense critic's own parameters
+    assert torch.allclose(sparse.module.weight.grad, dense.module.weight.grad, atol=1e-5)
+    policy = SketchPolicy(SYMBOLS, 12, 5, hidden=8, first_layer="sparse")
+    td["symbol"] = torch.randint(0, 3, (40,))
+    assert torch.allclose(
+        policy(td.clone())["logits"], policy(td.set("observation", obs.float()))["logits"]
+    )
+
+
+def test_advantage_normalization_standardizes_trained_samples():
+    env = SketchEnv(CraftEnv(batch_size=[4], seed=0))
+    actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions))
+    critic = make_critic("task+state", 1024, len(env.task_names))
+    with torch.no_grad():
+        data = env.rollout(20, actor, break_when_any_done=False)
+    data["advantage"] = torch.randn(4, 20, 1) * 5 + 3
+    data["value_target"] = torch.zeros(4, 20, 1)
+    loss = SketchActorCriticLoss(actor, critic, normalize_advantage=True)
+    # the policy term of a standardized advantage does not depend on its scale and offset
+    a = loss(data.clone())["loss_actor"]
+    data["advantage"] = data["advantage"] * 7 - 11
+    assert torch.allclose(loss(data.clone())["loss_actor"], a, atol=1e-4)
+    plain = SketchActorCriticLoss(actor, critic)
+    assert not torch.allclose(plain(data.clone())["loss_actor"], a, atol=1e-4)
+
+
 def test_subpolicies_save_load_freeze(tmp_path):
     a, b = SketchPolicy(SYMBOLS, 6, 3, hidden=4), SketchPolicy(SYMBOLS, 6, 3, hidden=4)
     a.save_subpolicies(tmp_path / "subs.pt", ["b"])

@@ -22,13 +22,18 @@ CRITICS = ("task+state", "state", "task", "none")
 
 
 class TaskCritic(nn.Module):
-    """Value ``c_tau(s)`` of the chosen variant, ``(N, 1)`` from ``(N, in_dim)`` and ``(N,)``."""
+    """Value ``c_tau(s)`` of the chosen variant, ``(N, 1)`` from ``(N, in_dim)`` and ``(N,)``.
 
-    def __init__(self, variant: str, in_dim: int, n_tasks: int) -> None:
+    ``sparse=True`` computes the same linear function from the non-zero features only (an
+    ``embedding_bag``), which is much cheaper on the crafting world's mostly-zero features.
+    """
+
+    def __init__(self, variant: str, in_dim: int, n_tasks: int, sparse: bool = False) -> None:
         super().__init__()
         if variant not in CRITICS:
             raise ValueError(f"critic variant {variant!r} unknown; expected one of {list(CRITICS)}")
         self.variant, self.in_dim, self.n_tasks = variant, in_dim, n_tasks
+        self.sparse = bool(sparse)
         rows = n_tasks if variant in ("task+state", "task") else 1
         cols = in_dim if variant in ("task+state", "state") else 0
         self.weight = nn.Parameter(torch.zeros(rows, cols))
@@ -36,8 +41,19 @@ class TaskCritic(nn.Module):
 
     def forward(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         batch = observation.shape[:-1]
-        x = observation.reshape(-1, observation.shape[-1]).float()
+        x = observation.reshape(-1, observation.shape[-1])
         t = task.reshape(-1).long()
+        if self.sparse and self.variant in ("task+state", "state") and x.shape[0]:
+            # the same linear function from the non-zero features only (they are few)
+            rows, cols = x.nonzero(as_tuple=True)
+            w = t[rows] * self.in_dim + cols if self.variant == "task+state" else cols
+            offsets = torch.searchsorted(rows, torch.arange(x.shape[0], device=x.device))
+            values = nn.functional.embedding_bag(
+                w, self.weight.view(-1, 1), offsets, mode="sum",
+                per_sample_weights=x[rows, cols].float(),
+            ).squeeze(1) + self.bias[t if self.variant == "task+state" else 0]  # fmt: skip
+            return values.reshape(*batch, 1)
+        x = x.float()
         if self.variant == "task+state":  # all tasks at once (one matmul), then the row's own
             values = torch.addmm(self.bias, x, self.weight.t()).gather(1, t[:, None]).squeeze(1)
         elif self.variant == "state":
@@ -55,6 +71,7 @@ def make_critic(
     n_tasks: int,
     in_keys: tuple[str, str] = ("observation", "task"),
     out_key: str = "state_value",
+    sparse: bool = False,
 ) -> TensorDictModule:
     """The task critic as a TensorDictModule reading ``in_keys`` and writing ``out_key``.
 
@@ -64,5 +81,5 @@ def make_critic(
         (['observation', 'task'], ['state_value'])
     """
     return TensorDictModule(
-        TaskCritic(variant, in_dim, n_tasks), in_keys=list(in_keys), out_keys=[out_key]
+        TaskCritic(variant, in_dim, n_tasks, sparse=sparse), in_keys=list(in_keys), out_keys=[out_key]
     )

@@ -47,6 +47,8 @@ class SketchActorCriticLoss(LossModule):
         clip_epsilon: ``None`` for the plain policy gradient (the paper); a float for PPO's
             clipped surrogate.
         gamma, lmbda: defaults of the value estimator (0.9 and 1.0: the discounted return).
+        normalize_advantage: standardize the advantages of each batch the loss sees (over the
+            samples it trains on) before the policy term; off in the paper's recipe.
 
     Returns (forward): a TensorDict with ``loss_actor``, ``loss_critic``, ``loss_entropy`` and
     diagnostics (``entropy``, ``advantage_mean``, ``n_trained``).
@@ -94,9 +96,11 @@ class SketchActorCriticLoss(LossModule):
         clip_epsilon: float | None = None,
         gamma: float = 0.9,
         lmbda: float = 1.0,
+        normalize_advantage: bool = False,
     ) -> None:
         super().__init__()
         self._in_keys = None
+        self.normalize_advantage = bool(normalize_advantage)
         self.actor_network = actor_network
         self.critic_network = critic_network
         self.entropy_coef = float(entropy_coef)
@@ -179,6 +183,10 @@ class SketchActorCriticLoss(LossModule):
         action = tensordict.get(keys.action)
         log_prob = dist.log_prob(action)
         adv = advantage.detach().reshape(log_prob.shape)
+        if self.normalize_advantage and n > 1:  # standardized over the trained samples
+            m = mean(adv)
+            std = mean((adv - m).pow(2)).sqrt()
+            adv = (adv - m) / (std + 1e-8)
         if self.clip_epsilon is None:
             loss_actor = -mean(log_prob * adv)  # eq. 2
         else:

@@ -92,7 +92,9 @@ class SubpolicyStack(nn.Module):
 
     def forward(self, observation: torch.Tensor, symbol: torch.Tensor) -> torch.Tensor:
         batch = observation.shape[:-1]
-        x = observation.reshape(-1, self.in_dim).float()
+        x = observation.reshape(-1, self.in_dim)
+        if self.first_layer == "dense":
+            x = x.float()
         sym = symbol.reshape(-1).long()
         if x.shape[0] != sym.shape[0]:
             raise ValueError(
@@ -102,7 +104,7 @@ class SubpolicyStack(nn.Module):
             bad = sym[(sym < 0) | (sym >= self.n_symbols)][0].item()
             raise ValueError(f"symbol {bad} outside 0..{self.n_symbols - 1}")
         if x.shape[0] == 0:
-            return x.new_zeros(*batch, self.n_actions)
+            return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
             rows, cols = x.nonzero(as_tuple=True)
             flat = (sym[rows] * self.in_dim + cols).contiguous()
@@ -112,7 +114,7 @@ class SubpolicyStack(nn.Module):
                 self.w1.view(-1, self.hidden),
                 offsets,
                 mode="sum",
-                per_sample_weights=x[rows, cols],
+                per_sample_weights=x[rows, cols].float(),
             )
             h = torch.relu(pre + self.b1[sym])
             logits = _grouped(

@@ -162,7 +162,10 @@ class Trainer:
         )
         self.actor = make_actor(self.policy)
         self.critic = make_critic(
-            _get(cfg, "agent.critic", "task+state"), obs_dim, len(env.task_names)
+            _get(cfg, "agent.critic", "task+state"),
+            obs_dim,
+            len(env.task_names),
+            sparse=_get(cfg, "agent.first_layer", "dense") == "sparse",
         )
         self.loss = SketchActorCriticLoss(
             self.actor,
@@ -172,6 +175,7 @@ class Trainer:
             clip_epsilon=_get(cfg, "loss.clip_epsilon"),
             gamma=float(_get(cfg, "loss.gamma", 0.9)),
             lmbda=float(_get(cfg, "loss.lmbda", 1.0)),
+            normalize_advantage=bool(_get(cfg, "loss.normalize_advantage", False)),
         )
         self.loss.make_value_estimator()
         self.epochs = int(_get(cfg, "loss.epochs", 1))
@@ -183,7 +187,7 @@ class Trainer:
                 params, lr=lr, alpha=float(_get(cfg, "optim.alpha", 0.99))
             )
         elif opt == "adam":
-            self.optim = torch.optim.Adam(params, lr=lr)
+            self.optim = torch.optim.Adam(params, lr=lr, fused=True)
         else:
             raise ValueError(f"unknown optimizer {opt!r}; valid: {list(OPTIMIZERS)}")
         self.max_grad_norm = float(_get(cfg, "optim.max_grad_norm", 1.0))

@@ -5,5 +5,6 @@ lmbda: 1.0
 entropy_coef: 0.001
 critic_coef: 1.0
 clip_epsilon: null
+normalize_advantage: false
 epochs: 1
 minibatches: 1

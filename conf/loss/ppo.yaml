@@ -5,5 +5,6 @@ lmbda: 0.95
 entropy_coef: 0.001
 critic_coef: 0.5
 clip_epsilon: 0.2
+normalize_advantage: true
 epochs: 4
 minibatches: 4
