@@ -118,6 +118,104 @@ def craft_main(args) -> None:
         )
 
 
+def cliff_loop_rate(env, seconds: float, stop_prob: float = 0.0) -> tuple[float, float]:
+    """Env steps per second of ``step_and_maybe_reset`` with uniformly random torques, and the
+    cores it kept busy (process CPU time over wall time)."""
+    B = env.batch_size[0]
+    g = torch.Generator().manual_seed(0)
+    torques = torch.rand(64, B, 8, generator=g) * 2 - 1
+    stops = (torch.rand(64, B, generator=g) < stop_prob).long()
+    td = env.reset()
+    for i in range(3):  # warm-up
+        td["action"] = torques[i]
+        _, td = env.step_and_maybe_reset(td)
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
+    while True:
+        td["action"] = torques[steps % 64]
+        if stop_prob:
+            td["stop"] = stops[steps % 64]
+        _, td = env.step_and_maybe_reset(td)
+        steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds and steps >= 3:
+            return steps * B / elapsed, (time.process_time() - cpu) / elapsed
+
+
+def mj_step_loop_rate(world, seconds: float) -> float:
+    """The single-threaded reference: a Python loop of ``mj_step`` per env per physics step.
+
+    Same models (with their paths) and frame skip as ``world``; fallen ants are put back on
+    their start tile (no observations are computed, which favours the reference).
+    """
+    import mujoco
+
+    B, fs = world.num_envs, world.frame_skip
+    models = world._models
+    datas = [mujoco.MjData(m) for m in models]
+    for m, d in zip(models, datas):
+        mujoco.mj_resetData(m, d)
+    rng = torch.Generator().manual_seed(0)
+    torques = (torch.rand(64, B, 8, generator=rng) * 2 - 1).double().numpy()
+    steps, start = 0, time.perf_counter()
+    while True:
+        ctrl = torques[steps % 64]
+        for i in range(B):
+            m, d = models[i], datas[i]
+            d.ctrl[:] = ctrl[i]
+            for _ in range(fs):
+                mujoco.mj_step(m, d)
+            if d.qpos[2] < world.fall_height:
+                mujoco.mj_resetData(m, d)
+        steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds and steps >= 3:
+            return steps * B / elapsed
+
+
+def cliff_main(args) -> None:
+    from torchrl_sketch.envs import CliffEnv
+
+    from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+
+    if args.batches is None:
+        args.batches = [1, 16, 64, 256]
+    threads = CliffEnv(batch_size=[1]).n_threads
+    print(f"cliff world: Ant-v5 physics (RK4, 5 x 0.01 s per env step), {threads} physics threads")
+    print("best of 2 interleaved rounds (the machine may be shared)")
+    print(
+        f"{'batch':>7} {'world loop':>12} {'sketch loop':>12} {'1-thread world':>15} "
+        f"{'mj_step loop':>13} {'x loop':>7} {'cores used':>9}"
+    )
+    headline = None
+    for b in args.batches:
+        envs = {
+            "world": CliffEnv(batch_size=[b], seed=0),
+            "sketch": ContinuousSketchEnv(CliffEnv(batch_size=[b], seed=0)),
+            "one": CliffEnv(batch_size=[b], seed=0, n_threads=1),
+        }
+        envs["one"].reset()
+        best = dict.fromkeys(["world", "sketch", "one", "loop"], 0.0)
+        busy = 0.0
+        for _ in range(2):
+            for name, env in envs.items():
+                rate, used = cliff_loop_rate(env, args.seconds, 0.01 if name == "sketch" else 0)
+                if name == "world" and rate > best[name]:
+                    busy = used
+                best[name] = max(best[name], rate)
+            best["loop"] = max(best["loop"], mj_step_loop_rate(envs["one"], args.seconds))
+        world, loop = best["world"], best["loop"]
+        print(
+            f"{b:>7} {world:>12,.0f} {best['sketch']:>12,.0f} {best['one']:>15,.0f} "
+            f"{loop:>13,.0f} {world / loop:>6.2f}x {busy:>9.2f}",
+            flush=True,
+        )
+        headline = (b, world, loop)
+    b, world, loop = headline
+    print(
+        f"cliff: {world:,.0f} env steps/s at batch {b}, {world / loop:.1f}x the single-threaded loop"
+    )
+
+
 WORLDS = ("craft", "maze", "cliff")  # each has a ``<world>_main(args)`` in this file
 
 

@@ -1,6 +1,7 @@
 """Batched task worlds of torchrl-sketch (installed as ``torchrl_sketch.envs``)."""
 
 from .base import TaskWorld
+from .cliff import CliffEnv, CliffRules, CliffTask, load_cliff_rules
 from .craft import CraftEnv, CraftRules, CraftTask, load_craft_rules, parse_craft_map
 
 __all__ = [
@@ -10,4 +11,8 @@ __all__ = [
     "CraftTask",
     "load_craft_rules",
     "parse_craft_map",
+    "CliffEnv",
+    "CliffRules",
+    "CliffTask",
+    "load_cliff_rules",
 ]

@@ -1,0 +1,381 @@
+"""Cliff world (SPEC §5): paths, physics batching, reward, termination, the sketch layer."""
+
+from __future__ import annotations
+
+import ctypes.util
+import itertools
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+from torchrl_sketch.envs import CliffEnv, CraftEnv, load_cliff_rules
+from torchrl_sketch.envs import cliff as cliff_module
+
+from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+
+APPENDIX = {  # the paper's appendix, "Cliff environment"
+    "path 0": ["north"], "path 1": ["east"], "path 2": ["south"], "path 3": ["west"],
+    "path 4": ["west", "south"], "path 5": ["west", "north", "north"],
+    "path 6": ["north", "east", "north"], "path 7": ["west", "north"],
+    "path 8": ["east", "south"], "path 9": ["north", "west", "west"],
+    "path 10": ["east", "north", "east"], "path 11": ["south", "east"],
+    "path 12": ["south", "west"], "path 13": ["south", "south"],
+    "path 14": ["south", "south", "west"], "path 15": ["east", "south", "south"],
+    "path 16": ["east", "east"], "path 17": ["east", "north"], "path 18": ["north", "east"],
+    "path 19": ["west", "west"], "path 20": ["north", "north"], "path 21": ["north", "west"],
+    "path 22": ["west", "west", "south"], "path 23": ["south", "east", "south"],
+}  # fmt: skip
+STEP = {"north": (0, 1), "east": (1, 0), "south": (0, -1), "west": (-1, 0)}
+
+
+def zeros(env):
+    return torch.zeros(env.num_envs, 8)
+
+
+def step(env, td, action=None, stop=None):
+    td["action"] = zeros(env) if action is None else action
+    if stop is not None:
+        td["stop"] = torch.full((env.num_envs,), stop, dtype=torch.long)
+    out = env.step(td)
+    return out, env.step_mdp(out)
+
+
+def reset_task(env, task, lengths=None):
+    """Resets every row to ``task`` (world task index), optionally with fixed segment lengths."""
+    B = env.batch_size[0]
+    td = TensorDict({"task": torch.full((B,), task)}, batch_size=[B])
+    if lengths is not None:
+        L = len(lengths)
+        td["layout"] = TensorDict(
+            {"segment_lengths": torch.tensor(lengths).expand(B, L)}, batch_size=[B]
+        )
+    return env.reset(td)
+
+
+def teleport(world, xy, z=0.6, row=0):
+    q = world.physics_state()["qpos"][row : row + 1].clone()
+    q[0, 0], q[0, 1], q[0, 2] = xy[0], xy[1], z
+    world.set_physics_state(q, torch.zeros(1, world.nv), rows=[row])
+
+
+# ---------------------------------------------------------------------------------- rules
+def test_the_24_paths_of_the_appendix():
+    rules = load_cliff_rules()
+    assert rules.sketches == APPENDIX
+    assert rules.symbols == ("north", "east", "south", "west")
+    assert rules.max_tiles == 1 + 3 * rules.segment_length[1]
+
+
+def test_unknown_direction_symbol_is_named():
+    data = {"directions": {"north": [0, 1]}, "tasks": [{"name": "p", "sketch": ["north", "up"]}]}
+    with pytest.raises(ValueError, match=r"unknown direction 'up' in the sketch of task 'p'"):
+        load_cliff_rules(data)
+
+
+@pytest.mark.parametrize(
+    "sketch, lengths",
+    [(["north", "south"], "[1, 1]"), (["north", "east", "south", "west"], "[1, 1, 1, 1]")],
+)
+def test_self_overlapping_paths_are_refused(sketch, lengths):
+    data = {"directions": STEP, "tasks": [{"name": "loop", "sketch": sketch}]}
+    with pytest.raises(ValueError, match=rf"task 'loop'.*overlaps itself.*lengths \{lengths}"):
+        load_cliff_rules(data)
+
+
+def test_a_u_turn_that_cannot_close_is_accepted():
+    data = {"directions": STEP, "segment_length": [2, 3]}
+    data["tasks"] = [{"name": "u", "sketch": ["north", "east", "south"]}]
+    assert load_cliff_rules(data).tasks[0].sketch == ("north", "east", "south")
+    data["tasks"][0]["sketch"] = ["north", "east", "south", "west"]  # N2 E2 S2 W2 hits the start
+    with pytest.raises(
+        ValueError, match=r"overlaps itself \(e.g. with segment lengths \[2, 2, 2, 2\]"
+    ):
+        load_cliff_rules(data)
+
+
+def test_bad_rule_entries_are_named():
+    with pytest.raises(ValueError, match=r"direction 'up' has step \[1, 1\]"):
+        load_cliff_rules({"directions": {"up": [1, 1]}, "tasks": []})
+    with pytest.raises(ValueError, match=r"segment_length=\[3, 1\]"):
+        load_cliff_rules(
+            {
+                "directions": STEP,
+                "segment_length": [3, 1],
+                "tasks": [{"name": "a", "sketch": ["east"]}],
+            }
+        )
+    with pytest.raises(ValueError, match=r"duplicate task name\(s\) \['a'\]"):
+        load_cliff_rules({"directions": STEP, "tasks": [{"name": "a", "sketch": ["east"]}] * 2})
+    with pytest.raises(ValueError, match=r"task 'a': the sketch must be a non-empty list"):
+        load_cliff_rules({"directions": STEP, "tasks": [{"name": "a", "sketch": []}]})
+
+
+# ---------------------------------------------------------------------------------- specs
+@pytest.mark.parametrize("batch", [1, 8])
+def test_check_env_specs_of_the_sketch_wrapped_world(batch):
+    env = ContinuousSketchEnv(CliffEnv(batch_size=[batch], seed=0))
+    check_env_specs(env)
+    assert env.world.action_spec.shape == (batch, 8)
+    assert set(env.full_action_spec.keys()) == {"action", "stop"}
+    assert env.observation_spec["observation"].shape == (batch, 56)
+
+
+def test_check_env_specs_of_the_world():
+    check_env_specs(CliffEnv(batch_size=[2], seed=0))
+
+
+# ---------------------------------------------------------------------------------- paths
+def test_paths_follow_the_sketch_with_lengths_drawn_at_reset():
+    env = CliffEnv(batch_size=[16], seed=0)
+    lo, hi = env.rules.segment_length
+    seen = set()
+    for _ in range(3):
+        td = reset_task(env, env.task_index("path 23"))  # south, east, south
+        for b in range(16):
+            tiles = env.tiles[b, : env.n_tiles[b]]
+            moves = [tuple(m) for m in (tiles[1:] - tiles[:-1]).tolist()]
+            runs = [(m, len(list(g))) for m, g in itertools.groupby(moves)]
+            assert [r[0] for r in runs] == [STEP["south"], STEP["east"], STEP["south"]]
+            assert all(lo <= n <= hi for _, n in runs)
+            seen.add(int(env.n_tiles[b]))
+            assert (
+                env._models[b].geom_pos[env._tile0 + env.n_tiles[b] - 1][:2].tolist()
+                == (tiles[-1].double() * env.tile_size).tolist()
+            )
+    assert len(seen) >= 4  # variable-length paths
+    # window: the start tile, the tile south of it, nothing north
+    win = td["observation"][:, 31:56].reshape(16, 5, 5)  # [i east, j north]
+    assert (win[:, 2, 2] == 1).all() and (win[:, 2, 1] == 1).all() and (win[:, 2, 3] == 0).all()
+
+
+def test_seeding_and_threading_are_deterministic():
+    def run(seed, threads):
+        env = CliffEnv(batch_size=[4], seed=seed, n_threads=threads)
+        td = env.reset()
+        g = torch.Generator().manual_seed(1)
+        obs = [td["observation"]]
+        for _ in range(5):
+            out, td = step(env, td, torch.rand(4, 8, generator=g) * 2 - 1)
+            obs.append(out["next", "observation"])
+        return torch.stack(obs), env.tiles.clone()
+
+    a, ta = run(0, 1)
+    b, tb = run(0, 2)
+    c, tc = run(1, 2)
+    assert torch.equal(a, b) and torch.equal(ta, tb)
+    assert not torch.equal(a[0], c[0])
+
+
+def test_partial_reset_leaves_other_rows():
+    env = CliffEnv(batch_size=[3], seed=0)
+    td = env.reset()
+    for _ in range(3):
+        _, td = step(env, td, torch.ones(3, 8))
+    before, tiles = env.physics_state(), env.tiles.clone()
+    td["_reset"] = torch.tensor([[False], [True], [False]])
+    out = env.reset(td)
+    after = env.physics_state()
+    for k in ("qpos", "qvel"):
+        assert torch.equal(after[k][[0, 2]], before[k][[0, 2]])
+        assert not torch.equal(after[k][1], before[k][1])
+    assert torch.equal(env.tiles[[0, 2]], tiles[[0, 2]])
+    assert env.steps.tolist() == [3, 0, 3]
+    assert torch.equal(out["observation"][[0, 2]], td["observation"][[0, 2]])
+
+
+def test_runtime_state_resumes_exactly():
+    env = CliffEnv(batch_size=[2], seed=0)
+    td = env.reset()
+    _, td = step(env, td, torch.ones(2, 8) * 0.5)
+    state = env.runtime_state()
+    outs = [step(env, td, torch.ones(2, 8) * -0.5)[0] for _ in range(1)]
+    env.reset()
+    env.reset(restore=state)
+    again = step(env, td, torch.ones(2, 8) * -0.5)[0]
+    assert torch.equal(again["next", "observation"], outs[0]["next", "observation"])
+    assert torch.equal(again["next", "reward"], outs[0]["next", "reward"])
+
+
+# ---------------------------------------------------------------------------------- reward
+def test_progress_reward_is_the_change_of_the_path_coordinate():
+    env = CliffEnv(batch_size=[1], seed=0)
+    td = reset_task(env, env.task_index("path 1"), [3, 1, 1])  # east, 4 tiles
+    teleport(env, (3.5, 0.3))  # tile (1, 0), 1/6 tile east of its centre
+    assert env.tile_index.item() == 1
+    assert env.progress.item() == pytest.approx(1 + 1 / 6)
+    prev = env.progress.item()
+    out, td = step(env, td)
+    assert not out["next", "done"].item()
+    assert out["next", "reward"].item() == pytest.approx(
+        0.1 * (env.progress.item() - prev), abs=1e-6
+    )
+    off = td["observation"][0, 27:29]
+    x = env.physics_state()["qpos"][0, 0].item() / env.tile_size
+    assert off[0].item() == pytest.approx(x - 1, abs=1e-5)
+
+
+def test_falling_terminates_with_the_penalty():
+    world = CliffEnv(batch_size=[2], seed=0)
+    env = ContinuousSketchEnv(world)
+    td = env.reset()
+    teleport(world, (-world.tile_size, -world.tile_size), z=0.6)  # over the void
+    assert world.tile_index[0].item() == -1
+    for _ in range(30):
+        out, td = step(env, td, stop=0)
+        if out["next", "done"][0]:
+            break
+    nxt = out["next"]
+    assert nxt["terminated"][0].item() and not nxt["truncated"][0].item()
+    assert nxt["reward"][0].item() == -world.fall_penalty  # progress is held off the path
+    assert not nxt["success"][0].item()
+    assert world.physics_state()["qpos"][0, 2].item() < world.fall_height
+
+
+def test_reaching_the_goal_tile_terminates_with_the_bonus():
+    world = CliffEnv(batch_size=[2], seed=0)
+    env = ContinuousSketchEnv(world)
+    td = env.reset(
+        TensorDict(
+            {
+                "task": torch.tensor([env.task_names.index("path 6")] * 2),
+                "layout": {"segment_lengths": torch.tensor([[2, 1, 2]] * 2)},
+            },
+            batch_size=[2],
+        )
+    )
+    goal = world.tile_centers(0)[-1]
+    assert (world.tiles[0, world.n_tiles[0] - 1]).tolist() == [1, 4]  # N2 E1 N2
+    teleport(world, goal.tolist(), z=0.6)
+    prev = world.progress.clone()
+    out, td = step(env, td, stop=0)
+    nxt = out["next"]
+    assert nxt["terminated"].tolist() == [[True], [False]]
+    bonus = world.goal_bonus + world.progress_reward * (world.progress[0] - prev[0]).item()
+    assert nxt["reward"][0].item() == pytest.approx(bonus, abs=1e-6)
+    assert nxt["success"].tolist() == [True, False]
+    # stand-alone world: the same goal terminates with the bonus
+    world2 = CliffEnv(batch_size=[1], seed=0)
+    td2 = reset_task(world2, world2.task_index("path 0"), [1, 1, 1])
+    teleport(world2, world2.tile_centers(0)[-1].tolist())
+    out2, _ = step(world2, td2)
+    assert out2["next", "terminated"].item()
+    assert out2["next", "reward"].item() == pytest.approx(1.0, abs=0.05)
+
+
+def test_truncation_at_the_time_limit():
+    env = CliffEnv(batch_size=[1], seed=0, max_steps=2)
+    td = reset_task(env, 0, [3, 1, 1])
+    out, td = step(env, td)
+    out, td = step(env, td)
+    assert out["next", "truncated"].item() and not out["next", "terminated"].item()
+
+
+# ---------------------------------------------------------------------------------- STOP
+def test_stop_leaves_the_ant_and_the_cap_forces_it():
+    world = CliffEnv(batch_size=[2], seed=0)
+    env = ContinuousSketchEnv(world, max_subtask_steps=2)
+    td = env.reset(TensorDict({"task": torch.tensor([6, 6])}, batch_size=[2]))  # 3 symbols
+    q = world.physics_state()["qpos"]
+    td["action"], td["stop"] = torch.ones(2, 8), torch.tensor([1, 0])
+    out = env.step(td)
+    q2 = world.physics_state()["qpos"]
+    assert torch.equal(q2[0], q[0]) and not torch.equal(q2[1], q[1])
+    assert out["next", "sketch_step"].tolist() == [1, 0]
+    assert out["next", "reward"][0].item() == 0.0
+    td = env.step_mdp(out)
+    assert td["subtask_steps"].tolist() == [0, 1]
+    out, td = step(env, td, stop=0)
+    assert td["force_stop"].tolist() == [False, True]  # row 1 reached the cap of 2
+    q = world.physics_state()["qpos"]
+    out, td = step(env, td, torch.ones(2, 8), stop=0)
+    q2 = world.physics_state()["qpos"]
+    assert torch.equal(q2[1], q[1]) and not torch.equal(q2[0], q[0])  # forced STOP: untouched
+    assert out["next", "sketch_step"].tolist() == [1, 1]
+    assert out["next", "subtask_steps"].tolist() == [2, 0]
+
+
+# ---------------------------------------------------------------------------------- bad input
+def test_bad_actions_and_worlds_are_refused():
+    world = CliffEnv(batch_size=[2], seed=0)
+    env = ContinuousSketchEnv(world)
+    td = env.reset()
+    td["action"] = torch.full((2, 8), float("nan"))
+    with pytest.raises(ValueError, match="action holds nan"):
+        env.step(td)
+    td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([2, 0])
+    with pytest.raises(ValueError, match="stop=2 is not a STOP flag"):
+        env.step(td)
+    with pytest.raises(ValueError, match=r"action of shape \(2, 3\)"):
+        world.check_actions(torch.zeros(2, 3))
+    with pytest.raises(TypeError, match="CraftEnv has a discrete action"):
+        ContinuousSketchEnv(CraftEnv(batch_size=[1]))
+    bad = TensorDict(
+        {
+            "task": torch.tensor([0, 0]),
+            "layout": {"segment_lengths": torch.tensor([[9, 1, 1]] * 2)},
+        },
+        batch_size=[2],
+    )
+    with pytest.raises(ValueError, match="layout segment length 9 outside"):
+        world.reset(bad)
+
+
+def test_missing_gl_backend_gives_a_clear_error(monkeypatch):
+    def no_gl(*args, **kwargs):
+        raise AttributeError("'NoneType' object has no attribute 'glGetError'")
+
+    monkeypatch.setattr(cliff_module.mujoco, "Renderer", no_gl)
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    env = CliffEnv(batch_size=[1], seed=0)
+    env.reset()
+    with pytest.raises(RuntimeError, match=r"MUJOCO_GL='osmesa' gave none.*Set MUJOCO_GL=egl"):
+        env.render_rgb(0, 64, 64)
+
+
+RENDER = textwrap.dedent(
+    """
+    from torchrl_sketch.envs import CliffEnv
+    env = CliffEnv(batch_size=[1], seed=0)
+    env.reset()
+    try:
+        img = env.render_rgb(0, 96, 64)
+    except RuntimeError as e:
+        print("ERROR", e)
+    else:
+        r, g, b = img.int().unbind(-1)
+        print("OK", tuple(img.shape), str(img.dtype), int(((r > 150) & (g > 150) & (b < 100)).sum()))
+    """
+)
+
+
+def _render_in(gl):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    if gl is not None:
+        env.update(MUJOCO_GL=gl, PYOPENGL_PLATFORM=gl)
+    run = subprocess.run(
+        [sys.executable, "-c", RENDER], env=env, capture_output=True, text=True, timeout=120
+    )
+    lines = [ln for ln in run.stdout.splitlines() if ln.startswith(("OK", "ERROR"))]
+    assert lines, run.stderr[-2000:]
+    return lines[-1]
+
+
+@pytest.mark.skipif(bool(os.environ.get("DISPLAY")), reason="a display may give glfw a context")
+def test_real_missing_backend_is_reported():
+    line = _render_in(None)  # MUJOCO_GL unset: glfw, which has no display here
+    assert line.startswith("ERROR") and "MUJOCO_GL unset" in line and "MUJOCO_GL=egl" in line
+
+
+@pytest.mark.skipif(ctypes.util.find_library("EGL") is None, reason="no EGL library")
+def test_offscreen_rgb_with_egl():
+    line = _render_in("egl")
+    if line.startswith("ERROR"):
+        pytest.skip(f"EGL present but unusable here: {line}")
+    head, shape = line.split(" ", 1)[0], line.split(") ")[0] + ")"
+    assert head == "OK" and "(64, 96, 3)" in shape and "torch.uint8" in line
+    assert int(line.rsplit(" ", 1)[1]) > 20  # the (yellow) goal tile is in view

@@ -1,0 +1,153 @@
+"""The sketch layer for worlds with a continuous action (SPEC §2; arXiv 1611.01796, §3).
+
+:class:`~torchrl_sketch.SketchEnv` appends STOP to a discrete action space as index ``|A|``.
+A continuous action (the cliff world's 8 motor torques) has no index to append, so here
+``A+ = A x {go, STOP}`` is carried by two action entries:
+
+- ``"action"``: the world's continuous action (its own spec, e.g. ``Bounded(-1, 1, (B, 8))``);
+- ``"stop"`` (long ``(B,)``, ``Categorical(2)``): 1 = STOP. A STOP row leaves the world
+  unchanged (its ``"action"`` is ignored), advances the sketch pointer and costs one step,
+  exactly as in :class:`SketchEnv`; so does a STOP forced by the subtask cap
+  (``force_stop`` in the observation).
+
+A subpolicy over ``A+`` is then a Bernoulli STOP head and a density over ``A`` (its log-prob
+``log p(stop) + (1 - stop) log p(a | go)``).
+
+Worlds may pay more than the goal reward (SPEC §5: progress, a goal bonus, a fall penalty).
+Such a world implements, besides the ``TaskWorld`` hooks, ``_failed()`` (bool ``(B,)``: an
+irrecoverable failure, which terminates) and ``_reward(pay, failed)`` (float ``(B,)``: its
+reward for the last step, given where the layer pays the goal). Worlds without them get the
+goal reward of :class:`SketchEnv`. Because the reward is then shaped, the observation also
+holds ``success`` (bool): the 0/1 reward :class:`SketchEnv` would pay at this step (the goal in
+``"goal"`` mode, the goal at the sketch's end in ``"sketch_end"`` mode): task completion for
+curricula and evaluation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Categorical, Composite
+
+from torchrl_sketch.envs.base import TaskWorld
+from torchrl_sketch.sketch import SketchEnv
+
+__all__ = ["ContinuousSketchEnv"]
+
+
+class ContinuousSketchEnv(SketchEnv):
+    """Sketch-augmented MDP over a task world whose action is continuous.
+
+    Args:
+        world: the task world; its ``action_spec`` must be floating point.
+        sketches: task name -> symbol names; ``None``: ``world.rules.sketches``.
+        symbols: the symbol vocabulary; ``None``: ``world.rules.symbols`` or first appearance.
+        max_steps: time limit (``truncated`` after it).
+        max_subtask_steps: low-level steps after which STOP is forced.
+        reward_on: ``"goal"`` or ``"sketch_end"`` (see :class:`SketchEnv`); a world's shaped
+            reward and failure termination apply in both.
+        max_sketch_len: ``L_max``, the padded sketch length (default: the longest sketch).
+
+    Examples:
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_sketch.envs import CliffEnv
+        >>> env = ContinuousSketchEnv(CliffEnv(batch_size=[2], seed=0))
+        >>> check_env_specs(env)
+        >>> sorted(env.full_action_spec.keys())
+        ['action', 'stop']
+        >>> td = env.reset()
+        >>> td["action"] = env.full_action_spec["action"].zero()
+        >>> td["stop"] = torch.ones(2, dtype=torch.long)  # STOP: the ants do not move
+        >>> env.step(td)["next", "sketch_step"].tolist()
+        [1, 1]
+    """
+
+    _state_names = ("task", "sketch_step", "subtask_steps", "steps", "success")
+
+    def __init__(
+        self,
+        world: TaskWorld,
+        sketches: Mapping[str, Sequence[str]] | Sequence[tuple[str, Sequence[str]]] | None = None,
+        symbols: Sequence[str] | None = None,
+        max_steps: int = 1000,
+        max_subtask_steps: int = 500,
+        reward_on: str = "goal",
+        max_sketch_len: int | None = None,
+    ) -> None:
+        if not isinstance(world, TaskWorld):
+            raise TypeError(f"world must be a TaskWorld, got {type(world).__name__}")
+        if not world.action_spec.dtype.is_floating_point:
+            raise TypeError(
+                f"{type(world).__name__} has a discrete action ({world.action_spec.dtype}); "
+                "use SketchEnv, which adds STOP as one more action index"
+            )
+        self.success = torch.zeros(world.num_envs, dtype=torch.bool, device=world.device)
+        super().__init__(
+            world, sketches, symbols, max_steps=max_steps, max_subtask_steps=max_subtask_steps,
+            reward_on=reward_on, max_sketch_len=max_sketch_len,
+        )  # fmt: skip
+        self.n_actions = self.stop_action = None  # no STOP index: see the "stop" entry
+
+    def _make_specs(self) -> None:
+        super()._make_specs()
+        B, dev = self.batch_size, self.device
+        obs = self.observation_spec.clone()
+        obs["success"] = Binary(shape=B, dtype=torch.bool, device=dev)
+        self.observation_spec = obs
+        self.full_action_spec = Composite(
+            action=self.world.action_spec.clone(),
+            stop=Categorical(2, shape=B, dtype=torch.long, device=dev),
+            shape=B,
+            device=dev,
+        )
+
+    def _observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        success = self.success if rows is None else self.success[rows]
+        return {**super()._observe(rows), "success": success.clone()}
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if kwargs.get("restore") is None:
+            self.success[self.world.reset_rows_from(tensordict)] = False
+        return super()._reset(tensordict, **kwargs)
+
+    def _stop_input(self, tensordict: TensorDictBase) -> torch.Tensor:
+        stop = tensordict.get("stop", None)
+        if stop is None:
+            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        stop = stop.reshape(self.num_envs)
+        bad = (stop != 0) & (stop != 1)
+        if bad.any():
+            raise ValueError(f"stop={stop[bad][0].item()} is not a STOP flag: expected 0 or 1")
+        return stop.to(self.device) != 0
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        world = self.world
+        action = world.check_actions(tensordict.get("action"))
+        stop = self._stop_input(tensordict) | (self.subtask_steps >= self.max_subtask_steps)
+        world._advance(action, ~stop)
+        self.steps += 1
+        self.subtask_steps = torch.where(stop, 0, self.subtask_steps + 1)
+        self.sketch_step += stop
+        ended = self.sketch_step >= self.sketch_len[self.task]
+        goal = world._goal()
+        failed = world._failed() if hasattr(world, "_failed") else torch.zeros_like(goal)
+        if self.reward_on == "goal":
+            pay, terminated = goal, goal | ended | failed
+        else:
+            pay, terminated = ended & goal, ended | failed
+        reward = world._reward(pay, failed) if hasattr(world, "_reward") else pay.float()
+        self.success = pay.clone()
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        return TensorDict(
+            {
+                **self._observe(),
+                "reward": reward.float().unsqueeze(-1),
+                "done": (terminated | truncated).unsqueeze(-1),
+                "terminated": terminated.unsqueeze(-1),
+                "truncated": truncated.unsqueeze(-1),
+            },
+            batch_size=self.batch_size,
+            device=self.device,
+        )
