@@ -12,6 +12,7 @@ defaults:
   - _self_
 
 seed: 0
+threads: null       # torch intra-op threads (null: torch's default, one per core)
 checkpoint:
   every: 100        # updates between checkpoints (0: none)
   resume: null      # path of a checkpoint.pt to resume from

@@ -81,5 +81,7 @@ def make_critic(
         (['observation', 'task'], ['state_value'])
     """
     return TensorDictModule(
-        TaskCritic(variant, in_dim, n_tasks, sparse=sparse), in_keys=list(in_keys), out_keys=[out_key]
+        TaskCritic(variant, in_dim, n_tasks, sparse=sparse),
+        in_keys=list(in_keys),
+        out_keys=[out_key],
     )

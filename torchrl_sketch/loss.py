@@ -154,6 +154,8 @@ class SketchActorCriticLoss(LossModule):
         hp["gamma"] = self._gamma
         if "lmbda" in hp:
             hp["lmbda"] = self._lmbda
+        # plain calls, not torch.vmap, over (state, next state): sparse critics use nonzero()
+        hp["deactivate_vmap"] = True
         hp.update(hyperparams)
         hp.pop("differentiable", None)
         self._value_estimator = _ESTIMATORS[value_type](value_network=self.critic_network, **hp)

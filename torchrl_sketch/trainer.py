@@ -140,6 +140,11 @@ class Trainer:
             raise ValueError(f"unknown agent {agent!r}; valid agents: {list(AGENTS)}")
         self.seed = int(_get(cfg, "seed", 0))
         torch.manual_seed(self.seed)
+        threads = _get(cfg, "threads")
+        if threads is not None:  # 1 is the robust choice on a machine shared with other jobs
+            if int(threads) < 1:
+                raise ValueError(f"threads={threads}: expected a positive number of torch threads")
+            torch.set_num_threads(int(threads))
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.progress = progress
         n_envs = int(_get(cfg, "env.n_envs", 100))

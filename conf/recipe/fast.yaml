@@ -14,4 +14,4 @@ collector:
 agent:
   first_layer: sparse
 eval:
-  every: 10
+  every: 20

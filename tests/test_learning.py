@@ -1,0 +1,56 @@
+"""Learning happens: a short training on the length-2 crafting tasks beats a random policy.
+
+Seconds of training, not a benchmark (``benchmarks/craft_multitask.py`` is the long run).
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from torchrl_sketch.trainer import Trainer
+
+LENGTH_2 = ["make plank", "make stick", "make cloth", "make rope"]
+
+
+def test_short_training_lifts_completion_well_above_random():
+    cfg = {
+        "seed": 0,
+        "threads": 1,
+        "env": {"n_envs": 256, "tasks": LENGTH_2, "obs_dtype": "uint8"},
+        "agent": {"first_layer": "sparse"},
+        "loss": {
+            "lmbda": 0.95,
+            "clip_epsilon": 0.2,
+            "epochs": 4,
+            "minibatches": 2,
+            "critic_coef": 0.5,
+            "normalize_advantage": True,
+        },  # fmt: skip
+        "optim": {"name": "adam", "lr": 2e-3},
+        "collector": {"frames_per_batch": 8192, "max_updates": 80, "max_minutes": 1.6},
+        "eval": {"every": 0, "episodes_per_task": 200, "n_envs": 800},
+        "logger": {"backend": "none"},
+        "checkpoint": {"every": 0},
+    }
+    threads = torch.get_num_threads()
+    try:
+        _train_and_check(cfg)
+    finally:
+        torch.set_num_threads(threads)  # the trainer set 1
+
+
+def _train_and_check(cfg):
+    trainer = Trainer(cfg)
+    random_policy = trainer.evaluate()  # the untrained subpolicies act (almost) uniformly
+    start = time.perf_counter()
+    trainer.train()
+    minutes = (time.perf_counter() - start) / 60
+    trained = trainer.evaluate()
+    print(f"random {random_policy.tolist()} -> trained {trained.tolist()} "
+          f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
+    assert minutes < 2
+    assert float(random_policy.mean()) < 0.05
+    assert float(trained.mean()) > max(0.15, 5 * float(random_policy.mean()))
+    assert bool((trained > random_policy).all())
