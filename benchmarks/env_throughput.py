@@ -118,6 +118,57 @@ def craft_main(args) -> None:
         )
 
 
+def make_maze(batch: int, sketch: bool):
+    from torchrl_sketch.envs import MazeEnv
+
+    world = MazeEnv(batch_size=[batch], seed=0)
+    return SketchEnv(world) if sketch else world
+
+
+def scalar_maze_rate(seconds: float) -> float:
+    from scalar_maze import ScalarMaze
+    from torchrl_sketch.envs import load_maze_rules
+
+    rng = random.Random(0)
+    routes = [t.route for t in load_maze_rules().tasks]
+    env = ScalarMaze.generate(rng.choice(routes), rng)
+    steps, start = 0, time.perf_counter()
+    while True:
+        for _ in range(200):
+            _, _, terminated, truncated = env.step(rng.randrange(5))
+            if terminated or truncated:
+                env = ScalarMaze.generate(rng.choice(routes), rng)
+        steps += 200
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds:
+            return steps / elapsed
+
+
+def maze_main(args) -> None:
+    if args.batches is None:
+        args.batches = [1, 64, 1024, 4096, 16384]
+    ref = scalar_maze_rate(args.seconds)
+    print(f"scalar reference (tests/scalar_maze.py, 1 env, 1 core): {ref:,.0f} steps/s")
+    print(
+        f"{'batch':>7} {'world loop':>14} {'sketch loop':>14} {'sketch rollout':>15} {'x scalar':>9}"
+    )
+    headline = None
+    for b in args.batches:
+        world = loop_rate(make_maze(b, False), args.seconds)
+        sketch = loop_rate(make_maze(b, True), args.seconds)
+        roll = rollout_rate(make_maze(b, True), args.seconds) if b <= 4096 else float("nan")
+        print(
+            f"{b:>7} {world:>14,.0f} {sketch:>14,.0f} {roll:>15,.0f} {world / ref:>8.1f}x",
+            flush=True,
+        )
+        if b == 4096:
+            headline = world
+    if headline is not None:
+        print(
+            f"maze: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
+        )
+
+
 def cliff_loop_rate(env, seconds: float, stop_prob: float = 0.0) -> tuple[float, float]:
     """Env steps per second of ``step_and_maybe_reset`` with uniformly random torques, and the
     cores it kept busy (process CPU time over wall time)."""
