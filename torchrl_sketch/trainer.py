@@ -26,7 +26,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_sketch.critic import make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.envs import CraftEnv
+from torchrl_sketch.envs import CraftEnv, MazeEnv
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import SketchPolicy, make_actor
 from torchrl_sketch.sketch import SketchEnv
@@ -42,7 +42,7 @@ __all__ = [
 ]
 
 FORMAT_VERSION = 1
-ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv}
+ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv}
 AGENTS = ("modular",)
 OPTIMIZERS = ("rmsprop", "adam")
 
@@ -64,7 +64,7 @@ def _get(cfg: Mapping, path: str, default: Any = None) -> Any:
     return node
 
 
-def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv:
+def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv | MazeEnv:
     name = _get(cfg, "env.name", "craft")
     if name not in ENVS:
         raise ValueError(f"unknown env {name!r}; valid envs: {sorted(ENVS)}")
@@ -170,7 +170,7 @@ class Trainer:
             _get(cfg, "agent.critic", "task+state"),
             obs_dim,
             len(env.task_names),
-            sparse=_get(cfg, "agent.first_layer", "dense") == "sparse",
+            sparse=bool(_get(cfg, "agent.sparse_critic", False)),
         )
         self.loss = SketchActorCriticLoss(
             self.actor,
@@ -264,7 +264,12 @@ class Trainer:
     def _update(self, batch: TensorDictBase) -> dict[str, float]:
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
-        flat = batch.reshape(-1)
+        keys = self.loss.tensor_keys
+        needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
+                  keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
+        flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(
+            -1
+        )  # no "next": smaller minibatches
         n = flat.numel()
         stats: dict[str, float] = {}
         for _ in range(self.epochs):

@@ -4,3 +4,4 @@ hidden: 128
 stop_bias: -3.0
 first_layer: dense     # dense | sparse (same function, computed from the non-zero features)
 critic: task+state     # task+state | state | task | none
+sparse_critic: false  # the critic from the non-zero features (cheaper only on very sparse inputs)
