@@ -27,13 +27,14 @@ from torchrl_sketch.train import CONF, format_table
 from torchrl_sketch.trainer import Trainer, evaluate, make_sketch_env
 
 
-def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = None) -> dict:
+    """Trains on every task of ``env`` and prints the table (shared by the maze benchmark)."""
+    p = argparse.ArgumentParser(description=(doc or __doc__).split("\n")[0])
     p.add_argument("--recipe", default="faithful")
     p.add_argument("--minutes", type=float, default=30.0, help="training time budget")
     p.add_argument("--target", type=float, default=0.89, help="stop once the periodic eval reaches it")
     p.add_argument("--eval-episodes", type=int, default=500, help="final evaluation episodes per task")
-    p.add_argument("--out", default="outputs/bench_craft_multitask")
+    p.add_argument("--out", default=f"outputs/bench_{env}_multitask")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> dict:
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
         cfg = compose(
             "config",
-            overrides=[f"recipe={args.recipe}", f"seed={args.seed}", "logger=csv",
+            overrides=[f"env={env}", f"recipe={args.recipe}", f"seed={args.seed}", "logger=csv",
                        f"collector.max_minutes={args.minutes}", f"eval.target_completion={args.target}",
                        "collector.max_episodes=null", *args.overrides],  # fmt: skip
         )
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> dict:
               "episodes": summary["episodes"], "frames": summary["frames"], "minutes": train_minutes,
               "fps": summary["fps"], "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
-    print(f"craft multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min")
+    print(f"{env} multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min")
     return result
 
 

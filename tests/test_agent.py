@@ -391,3 +391,53 @@ def test_pieces_train_under_stock_clip_ppo_and_gae():
     after = torch.cat([p.detach().flatten() for p in policy.parameters()])
     assert not torch.equal(before, after)
     assert critic_losses[-1] < critic_losses[0]
+
+
+class _QuickWinsEnv:
+    """Duck-typed stand-in: a success ends its episode after 1 step, a failure after 10."""
+
+    task_names = ["a", "b"]
+
+    def __init__(self, n: int) -> None:
+        self.batch_size = torch.Size([n])
+        self.device = torch.device("cpu")
+        self.task_probs = torch.ones(2)
+        self.gen = torch.Generator().manual_seed(0)
+
+    def _new(self, rows):
+        if not rows.any():
+            return
+        self.task[rows] = torch.multinomial(
+            self.task_probs, int(rows.sum()), True, generator=self.gen
+        )
+        self.win[rows] = torch.rand(int(rows.sum()), generator=self.gen) < 0.5
+        self.left[rows] = torch.where(self.win[rows], 1, 10)
+
+    def reset(self):
+        n = self.batch_size[0]
+        self.task, self.win, self.left = (
+            torch.zeros(n, dtype=torch.long),
+            torch.zeros(n, dtype=torch.bool),
+            torch.zeros(n, dtype=torch.long),
+        )
+        self._new(torch.ones(n, dtype=torch.bool))
+        return TensorDict({"task": self.task.clone()}, batch_size=self.batch_size)
+
+    def step_and_maybe_reset(self, td):
+        self.left -= 1
+        done = self.left == 0
+        data = td.clone()
+        data["next"] = TensorDict(
+            {"done": done[:, None], "reward": (done & self.win).float()[:, None]},
+            batch_size=self.batch_size,
+        )
+        self._new(done)
+        return data, TensorDict({"task": self.task.clone()}, batch_size=self.batch_size)
+
+
+def test_evaluation_is_not_biased_towards_quick_episodes():
+    from torchrl_sketch.trainer import evaluate
+
+    completion = evaluate(_QuickWinsEnv(200), lambda td: td, episodes_per_task=400)
+    # counting episodes as they finish would report about 0.9 (ten quick wins per slow loss)
+    assert torch.allclose(completion, torch.full((2,), 0.5), atol=0.06), completion

@@ -16,9 +16,33 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from torchrl_sketch.sparse import nonzero_features
+
 __all__ = ["CRITICS", "TaskCritic", "make_critic"]
 
 CRITICS = ("task+state", "state", "task", "none")
+
+
+class _SparseDot(torch.autograd.Function):
+    """``out[r] = sum_e weight[index[e]] * values[e]`` over the entries ``e`` of row ``r``.
+
+    Both directions are one ``index_add_`` over the non-zeros (``embedding_bag``'s backward
+    sorts them, which costs ten times more for a one-column weight).
+    """
+
+    @staticmethod
+    def forward(ctx, weight, index, rows, values, n):
+        ctx.save_for_backward(index, rows, values)
+        ctx.size = weight.shape[0]
+        return weight.new_zeros(n).index_add_(0, rows, weight.index_select(0, index) * values)
+
+    @staticmethod
+    def backward(ctx, grad):
+        index, rows, values = ctx.saved_tensors
+        grad_weight = grad.new_zeros(ctx.size).index_add_(
+            0, index, grad.index_select(0, rows) * values
+        )
+        return grad_weight, None, None, None, None
 
 
 class TaskCritic(nn.Module):
@@ -41,17 +65,14 @@ class TaskCritic(nn.Module):
 
     def forward(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         batch = observation.shape[:-1]
-        x = observation.reshape(-1, observation.shape[-1])
+        x = observation if observation.ndim == 2 else observation.reshape(-1, observation.shape[-1])
         t = task.reshape(-1).long()
         if self.sparse and self.variant in ("task+state", "state") and x.shape[0]:
             # the same linear function from the non-zero features only (they are few)
-            rows, cols = x.nonzero(as_tuple=True)
-            w = t[rows] * self.in_dim + cols if self.variant == "task+state" else cols
-            offsets = torch.searchsorted(rows, torch.arange(x.shape[0], device=x.device))
-            values = nn.functional.embedding_bag(
-                w, self.weight.view(-1, 1), offsets, mode="sum",
-                per_sample_weights=x[rows, cols].float(),
-            ).squeeze(1) + self.bias[t if self.variant == "task+state" else 0]  # fmt: skip
+            f = nonzero_features(x)
+            w = t[f.rows] * self.in_dim + f.cols if self.variant == "task+state" else f.cols
+            values = _SparseDot.apply(self.weight.view(-1), w, f.rows, f.values, x.shape[0])
+            values = values + self.bias[t if self.variant == "task+state" else 0]
             return values.reshape(*batch, 1)
         x = x.float()
         if self.variant == "task+state":  # all tasks at once (one matmul), then the row's own

@@ -118,13 +118,17 @@ class CurriculumSampler:
     def update(self, batch: TensorDictBase) -> int:
         """Records every episode that ends in a collected ``batch``; returns how many.
 
-        An episode's reward is read at its last step (both reward modes pay only there).
+        An episode's reward is read at its last step (both reward modes pay only there):
+        ``("next", "success")`` where the env writes it (worlds with a shaped reward, whose
+        0/1 success is the task completion), else ``("next", "reward")``.
         """
         done = batch.get(("next", "done")).reshape(-1)
         if not done.any():
             return 0
         task = batch.get("task").reshape(-1)[done]
-        reward = batch.get(("next", "reward")).reshape(-1)[done]
+        reward = batch.get(("next", "success"), None)
+        reward = batch.get(("next", "reward")) if reward is None else reward
+        reward = reward.reshape(-1)[done].float()
         self.record(task, reward)
         return int(done.sum())
 

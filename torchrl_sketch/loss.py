@@ -164,6 +164,17 @@ class SketchActorCriticLoss(LossModule):
         return self
 
     # ------------------------------------------------------------------ loss
+    def _log_prob_and_entropy(
+        self, tensordict: TensorDictBase
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``log pi(a_i | s_i)`` of the taken actions and the policy entropy, per sample.
+
+        Subclasses with other action layouts override this (e.g. the continuous actor's joint
+        ``(action, stop)`` in :class:`torchrl_sketch.continuous.ContinuousSketchLoss`).
+        """
+        dist = self.actor_network.get_dist(tensordict)
+        return dist.log_prob(tensordict.get(self.tensor_keys.action)), dist.entropy()
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys
         advantage = tensordict.get(keys.advantage, None)
@@ -181,9 +192,7 @@ class SketchActorCriticLoss(LossModule):
         def mean(x: torch.Tensor) -> torch.Tensor:
             return (x.reshape(mask.shape) * mask).sum() / n
 
-        dist = self.actor_network.get_dist(tensordict)
-        action = tensordict.get(keys.action)
-        log_prob = dist.log_prob(action)
+        log_prob, entropy = self._log_prob_and_entropy(tensordict)
         adv = advantage.detach().reshape(log_prob.shape)
         if self.normalize_advantage and n > 1:  # standardized over the trained samples
             m = mean(adv)
@@ -195,7 +204,7 @@ class SketchActorCriticLoss(LossModule):
             ratio = (log_prob - tensordict.get(keys.sample_log_prob).reshape(log_prob.shape)).exp()
             clipped = ratio.clamp(1 - self.clip_epsilon, 1 + self.clip_epsilon)
             loss_actor = -mean(torch.minimum(ratio * adv, clipped * adv))
-        entropy = mean(dist.entropy())
+        entropy = mean(entropy)
         value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
         loss_critic = self.critic_coef * mean((value - value_target.detach()).pow(2))  # eq. 3
         return TensorDict(

@@ -17,6 +17,8 @@ from torch import nn
 from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_sketch.sparse import nonzero_features
+
 __all__ = ["SubpolicyStack", "SketchPolicy", "make_actor"]
 
 
@@ -92,7 +94,7 @@ class SubpolicyStack(nn.Module):
 
     def forward(self, observation: torch.Tensor, symbol: torch.Tensor) -> torch.Tensor:
         batch = observation.shape[:-1]
-        x = observation.reshape(-1, self.in_dim)
+        x = observation if observation.ndim == 2 else observation.reshape(-1, self.in_dim)
         if self.first_layer == "dense":
             x = x.float()
         sym = symbol.reshape(-1).long()
@@ -106,15 +108,13 @@ class SubpolicyStack(nn.Module):
         if x.shape[0] == 0:
             return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
-            rows, cols = x.nonzero(as_tuple=True)
-            flat = (sym[rows] * self.in_dim + cols).contiguous()
-            offsets = torch.searchsorted(rows, torch.arange(x.shape[0], device=x.device))
+            f = nonzero_features(x)
             pre = nn.functional.embedding_bag(
-                flat,
+                (sym[f.rows] * self.in_dim + f.cols).contiguous(),
                 self.w1.view(-1, self.hidden),
-                offsets,
+                f.offsets,
                 mode="sum",
-                per_sample_weights=x[rows, cols].float(),
+                per_sample_weights=f.values,
             )
             h = torch.relu(pre + self.b1[sym])
             logits = _grouped(

@@ -24,12 +24,14 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_sketch.continuous import ContinuousSketchLoss, make_continuous_agent
 from torchrl_sketch.critic import make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.envs import CraftEnv, MazeEnv
+from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import SketchPolicy, make_actor
 from torchrl_sketch.sketch import SketchEnv
+from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 
 __all__ = [
     "Trainer",
@@ -42,7 +44,12 @@ __all__ = [
 ]
 
 FORMAT_VERSION = 1
-ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv}
+ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
+# world options read from the env config when set (the other worlds take none of them)
+WORLD_OPTIONS: dict[str, tuple[str, ...]] = {
+    "cliff": ("n_threads", "frame_skip", "progress_reward", "goal_bonus", "fall_penalty",
+              "fall_height", "ctrl_cost"),
+}  # fmt: skip
 AGENTS = ("modular",)
 OPTIMIZERS = ("rmsprop", "adam")
 
@@ -64,12 +71,16 @@ def _get(cfg: Mapping, path: str, default: Any = None) -> Any:
     return node
 
 
-def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv | MazeEnv:
+def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv | MazeEnv | CliffEnv:
     name = _get(cfg, "env.name", "craft")
     if name not in ENVS:
         raise ValueError(f"unknown env {name!r}; valid envs: {sorted(ENVS)}")
     dtype = getattr(torch, _get(cfg, "env.obs_dtype", "float32"))
-    return ENVS[name](batch_size=[batch], rules=_get(cfg, "env.rules"), seed=seed, obs_dtype=dtype)
+    options = {k: _get(cfg, f"env.{k}") for k in WORLD_OPTIONS.get(name, ())}
+    options = {k: v for k, v in options.items() if v is not None}
+    return ENVS[name](
+        batch_size=[batch], rules=_get(cfg, "env.rules"), seed=seed, obs_dtype=dtype, **options
+    )
 
 
 def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
@@ -81,7 +92,9 @@ def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
         if unknown:
             raise ValueError(f"unknown task(s) {unknown}; this world's tasks: {list(sketches)}")
         sketches = {t: sketches[t] for t in tasks}
-    return SketchEnv(
+    # a continuous world gets the sketch layer with a separate "stop" entry
+    layer = ContinuousSketchEnv if world.action_spec.dtype.is_floating_point else SketchEnv
+    return layer(
         world,
         sketches,
         max_steps=_get(cfg, "env.max_steps", 100),
@@ -90,33 +103,59 @@ def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
     )
 
 
+def _first_layer(choice: str, obs_dim: int) -> str:
+    """``auto``: the sparse first layer on wide (mostly-zero) features, dense on narrow ones."""
+    if choice == "auto":
+        return "sparse" if obs_dim > 64 else "dense"
+    return choice
+
+
+def _sparse_critic(choice: Any, policy: SketchPolicy) -> bool:
+    """``auto``: the sparse critic exactly when the subpolicies read sparse features."""
+    if choice == "auto":
+        return policy.stack.first_layer == "sparse"
+    if not isinstance(choice, bool):
+        raise ValueError(f"agent.sparse_critic={choice!r}: expected true, false or auto")
+    return choice
+
+
 @torch.no_grad()
 def evaluate(
     env: SketchEnv, actor: nn.Module, episodes_per_task: int, max_steps: int = 100_000
 ) -> torch.Tensor:
-    """Task completion of ``actor`` (sampling its actions): mean final reward per task.
+    """Task completion of ``actor`` (sampling its actions): mean final 0/1 success per task.
 
-    Runs every row of ``env`` until each task has ``episodes_per_task`` finished episodes
-    (tasks uniformly drawn at resets, the rows of the rarest tasks first).
+    The success is ``("next", "success")`` where the env writes it (worlds with a shaped
+    reward), else the final reward.
+
+    Runs in rounds: every row starts one episode (tasks drawn uniformly among the tasks still
+    short of ``episodes_per_task``) and the round ends when every row has finished it. Only
+    that first episode of each row counts, so quick episodes (often the successes) are not
+    over-represented, as they would be if episodes were counted as they finish.
     """
     n_tasks = len(env.task_names)
     wins = torch.zeros(n_tasks)
     count = torch.zeros(n_tasks)
-    env.task_probs = torch.ones(n_tasks)
-    td = env.reset()
+    short = torch.ones(n_tasks)
+    steps = 0
     with set_exploration_type(ExplorationType.RANDOM):
-        for _ in range(max_steps):
-            td = actor(td)
-            data, td = env.step_and_maybe_reset(td)
-            done = data["next", "done"].reshape(-1)
-            if done.any():
-                task = data["task"][done].cpu()
-                count.index_add_(0, task, torch.ones(task.numel()))
-                wins.index_add_(0, task, data["next", "reward"].reshape(-1)[done].cpu())
-                short = (count < episodes_per_task).float()
-                if short.sum() == 0:
-                    break
-                env.task_probs = short
+        while short.sum() > 0 and steps < max_steps:
+            env.task_probs = short
+            td = env.reset()
+            pending = torch.ones(env.batch_size[0], dtype=torch.bool, device=env.device)
+            while pending.any() and steps < max_steps:
+                td = actor(td)
+                data, td = env.step_and_maybe_reset(td)
+                steps += 1
+                done = data["next", "done"].reshape(-1) & pending
+                if done.any():
+                    task = data["task"][done].cpu()
+                    count.index_add_(0, task, torch.ones(task.numel()))
+                    won = data.get(("next", "success"), None)
+                    won = data["next", "reward"] if won is None else won
+                    wins.index_add_(0, task, won.reshape(-1)[done].float().cpu())
+                    pending &= ~done
+            short = (count < episodes_per_task).float()
     return wins / count.clamp_min(1)
 
 
@@ -157,22 +196,26 @@ class Trainer:
         self.env = make_sketch_env(cfg, n_envs, self.seed)
         env = self.env
         obs_dim = env.observation_spec["observation"].shape[-1]
-        self.policy = SketchPolicy(
-            env.symbols,
-            obs_dim,
-            env.n_actions,
-            hidden=int(_get(cfg, "agent.hidden", 128)),
-            stop_bias=float(_get(cfg, "agent.stop_bias", -3.0)),
-            first_layer=_get(cfg, "agent.first_layer", "dense"),
-        )
-        self.actor = make_actor(self.policy)
-        self.critic = make_critic(
-            _get(cfg, "agent.critic", "task+state"),
-            obs_dim,
-            len(env.task_names),
-            sparse=bool(_get(cfg, "agent.sparse_critic", False)),
-        )
-        self.loss = SketchActorCriticLoss(
+        continuous = isinstance(env, ContinuousSketchEnv)
+        if continuous:  # clipped-Normal torques and a STOP head per symbol (continuous.py)
+            self.policy, self.actor, self.critic = make_continuous_agent(cfg, env)
+        else:
+            self.policy = SketchPolicy(
+                env.symbols,
+                obs_dim,
+                env.n_actions,
+                hidden=int(_get(cfg, "agent.hidden", 128)),
+                stop_bias=float(_get(cfg, "agent.stop_bias", -3.0)),
+                first_layer=_first_layer(_get(cfg, "agent.first_layer", "auto"), obs_dim),
+            )
+            self.actor = make_actor(self.policy)
+            self.critic = make_critic(
+                _get(cfg, "agent.critic", "task+state"),
+                obs_dim,
+                len(env.task_names),
+                sparse=_sparse_critic(_get(cfg, "agent.sparse_critic", "auto"), self.policy),
+            )
+        self.loss = (ContinuousSketchLoss if continuous else SketchActorCriticLoss)(
             self.actor,
             self.critic,
             entropy_coef=float(_get(cfg, "loss.entropy_coef", 0.001)),
@@ -267,6 +310,7 @@ class Trainer:
         keys = self.loss.tensor_keys
         needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
                   keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
+        needed += [keys.stop] if hasattr(keys, "stop") else []  # the continuous STOP flag
         flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(
             -1
         )  # no "next": smaller minibatches
@@ -287,6 +331,9 @@ class Trainer:
                 total.backward()
                 grad_norm = nn.utils.clip_grad_norm_(self.params, self.max_grad_norm)
                 self.optim.step()
+        norm = getattr(self.policy, "norm", None)  # running observation statistics, if any:
+        if norm is not None:  # updated after the epochs, so each batch trains under its own
+            norm.update(batch["observation"])
         stats = {k: float(v.detach()) for k, v in out.items()}
         stats["grad_norm"] = float(grad_norm)
         return stats

@@ -2,6 +2,6 @@
 name: modular
 hidden: 128
 stop_bias: -3.0
-first_layer: dense     # dense | sparse (same function, computed from the non-zero features)
+first_layer: auto      # dense | sparse (same function, from the non-zero features) | auto: sparse for > 64 features
 critic: task+state     # task+state | state | task | none
-sparse_critic: false  # the critic from the non-zero features (cheaper only on very sparse inputs)
+sparse_critic: auto   # the critic from the non-zero features: true | false | auto (with the sparse first layer)

@@ -6,4 +6,4 @@ tasks: null            # subset of task names to train on; null = all
 max_steps: 100
 max_subtask_steps: 15
 reward_on: goal        # goal | sketch_end
-obs_dtype: float32
+obs_dtype: uint8       # storage of the 0/1/count features: uint8 (a quarter of float32's bytes, same values) | float32

@@ -1,0 +1,142 @@
+"""Modular agent on the cliff world's paths (paper §4.2, Fig. 2b; SPEC §5).
+
+Trains the continuous modular agent (``recipe=cliff``: clipped-Normal torques and a STOP head
+per direction symbol, PPO + GAE + Adam) until a target completion or a time budget, then
+evaluates every path on fresh episodes and prints the per-path completion table, the env
+steps used and the wall-clock, and writes the learning curve (completion against env steps).
+
+Usage:
+    python benchmarks/cliff_multitask.py [--tasks all|single|"path 0,path 1"] [--minutes 10]
+        [--target 0.8] [overrides ...]
+
+``--tasks single`` trains on the four single-segment paths (north, east, south, west) only.
+Extra arguments are Hydra overrides (e.g. ``threads=1 env.n_threads=1 seed=1``). The last line
+reads ``cliff multitask: mean completion <M> after <S> env steps in <T> min``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from torchrl_sketch.envs import load_cliff_rules
+
+from torchrl_sketch.perf import tune_malloc
+from torchrl_sketch.train import CONF, format_table
+from torchrl_sketch.trainer import Trainer, evaluate, make_sketch_env
+
+
+def select_tasks(spec: str, rules_path: str | None = None) -> list[str] | None:
+    """``all`` -> None (every path); ``single`` -> the 1-segment paths; else comma-separated names."""
+    rules = load_cliff_rules(rules_path)
+    names = [t.name for t in rules.tasks]
+    if spec == "all":
+        return None
+    if spec == "single":
+        return [t.name for t in rules.tasks if len(t.sketch) == 1]
+    chosen = [s.strip() for s in spec.split(",") if s.strip()]
+    unknown = [c for c in chosen if c not in names]
+    if unknown or not chosen:
+        raise SystemExit(f"--tasks: unknown path(s) {unknown or chosen}; paths: {names}")
+    return chosen
+
+
+def plot_curve(history: list[dict], names: list[str], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    x = [h["frames"] for h in history]
+    for name in names:
+        ax.plot(x, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
+    ax.plot(x, [h["completion"] for h in history], "k-", lw=2.5, label="mean")
+    ax.set_xlabel("env steps (0.05 s each)")
+    ax.set_ylabel("task completion")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    ax.set_title(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
+    p.add_argument("--recipe", default="cliff")
+    p.add_argument("--minutes", type=float, default=10.0, help="training time budget")
+    p.add_argument(
+        "--target", type=float, default=None, help="stop once the periodic eval reaches it"
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=100, help="final evaluation episodes per path"
+    )
+    p.add_argument(
+        "--eval-envs", type=int, default=64, help="ants stepped together in the final evaluation"
+    )
+    p.add_argument("--out", default="outputs/bench_cliff_multitask")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("overrides", nargs="*")
+    args = p.parse_args(argv)
+    tune_malloc()
+    target = [] if args.target is None else [f"eval.target_completion={args.target}"]
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[
+                "env=cliff",
+                f"recipe={args.recipe}",
+                f"seed={args.seed}",
+                "logger=csv",
+                f"collector.max_minutes={args.minutes}",
+                "collector.max_episodes=null",
+                *target,
+                *args.overrides,
+            ],
+        )
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg["env"]["tasks"] = select_tasks(args.tasks, cfg["env"].get("rules"))
+    out = Path(args.out) / args.tasks.replace(",", "_").replace(" ", "")
+    trainer = Trainer(cfg, run_dir=out, progress=True)
+    start = time.perf_counter()
+    summary = trainer.train()
+    train_minutes = (time.perf_counter() - start) / 60
+    final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
+    per_task = evaluate(final_env, trainer.actor, args.eval_episodes).tolist()
+    names = list(trainer.env.task_names)
+    mean = sum(per_task) / len(per_task)
+    trainer.history.append({"frames": trainer.frames, "episodes": trainer.episodes,
+                            "completion": mean, "per_task": dict(zip(names, per_task))})  # fmt: skip
+    curve = out / "learning_curve_steps.png"
+    plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
+    print(format_table(names, per_task))
+    print("learning curve (env steps: mean completion):")
+    for h in trainer.history:
+        print(f"  {h['frames']:>10,}: {h['completion']:.3f}")
+    print(
+        f"{summary['updates']} updates, {summary['episodes']:,} episodes, {summary['frames']:,} env "
+        f"steps in {train_minutes:.1f} min ({summary['fps']:,.0f} env steps/s end to end, "
+        f"evaluations included); final evaluation: {args.eval_episodes} episodes per path; "
+        f"curve: {curve}"
+    )
+    result = {"tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
+              "episodes": summary["episodes"], "frames": summary["frames"],
+              "minutes": train_minutes, "fps": summary["fps"], "history": trainer.history}  # fmt: skip
+    (out / "result.json").write_text(json.dumps(result, indent=1))
+    print(
+        f"cliff multitask: mean completion {mean:.2f} after {summary['frames']} env steps in "
+        f"{train_minutes:.1f} min"
+    )
+    return result
+
+
+if __name__ == "__main__":
+    main()
