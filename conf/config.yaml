@@ -8,7 +8,7 @@ defaults:
   - collector: default
   - eval: default
   - logger: wandb
-  - recipe: faithful
+  - recipe: fast        # fast (improved, bounded to 30 min) | faithful (the paper as published)
   - _self_
 
 seed: 0

@@ -10,5 +10,6 @@ env:
   n_envs: 1024
 collector:
   frames_per_batch: 16384   # 16 steps of each of the 1024 worlds per update
+  max_minutes: 30           # `make train` is bounded; override with collector.max_minutes=null
 eval:
   every: 20
