@@ -32,8 +32,12 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     p = argparse.ArgumentParser(description=(doc or __doc__).split("\n")[0])
     p.add_argument("--recipe", default="faithful")
     p.add_argument("--minutes", type=float, default=30.0, help="training time budget")
-    p.add_argument("--target", type=float, default=0.89, help="stop once the periodic eval reaches it")
-    p.add_argument("--eval-episodes", type=int, default=500, help="final evaluation episodes per task")
+    p.add_argument(
+        "--target", type=float, default=0.89, help="stop once the periodic eval reaches it"
+    )
+    p.add_argument(
+        "--eval-episodes", type=int, default=500, help="final evaluation episodes per task"
+    )
     p.add_argument("--out", default=f"outputs/bench_{env}_multitask")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("overrides", nargs="*")
@@ -42,9 +46,16 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
         cfg = compose(
             "config",
-            overrides=[f"env={env}", f"recipe={args.recipe}", f"seed={args.seed}", "logger=csv",
-                       f"collector.max_minutes={args.minutes}", f"eval.target_completion={args.target}",
-                       "collector.max_episodes=null", *args.overrides],  # fmt: skip
+            overrides=[
+                f"env={env}",
+                f"recipe={args.recipe}",
+                f"seed={args.seed}",
+                "logger=csv",
+                f"collector.max_minutes={args.minutes}",
+                f"eval.target_completion={args.target}",
+                "collector.max_episodes=null",
+                *args.overrides,
+            ],  # fmt: skip
         )
     cfg = OmegaConf.to_container(cfg, resolve=True)
     out = Path(args.out) / args.recipe
@@ -55,7 +66,13 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     final_env = make_sketch_env(cfg, 1000, args.seed + 12345)
     per_task = evaluate(final_env, trainer.actor, args.eval_episodes).tolist()
     mean = sum(per_task) / len(per_task)
-    trainer.history.append({"episodes": trainer.episodes, "completion": mean, "per_task": dict(zip(trainer.env.task_names, per_task))})
+    trainer.history.append(
+        {
+            "episodes": trainer.episodes,
+            "completion": mean,
+            "per_task": dict(zip(trainer.env.task_names, per_task)),
+        }
+    )
     trainer.plot()
     print(format_table(trainer.env.task_names, per_task))
     print(
@@ -67,7 +84,9 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
               "episodes": summary["episodes"], "frames": summary["frames"], "minutes": train_minutes,
               "fps": summary["fps"], "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
-    print(f"{env} multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min")
+    print(
+        f"{env} multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min"
+    )
     return result
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 
 import pytest
 import torch
@@ -23,7 +24,7 @@ from torchrl_sketch.continuous import (
 )
 from torchrl_sketch.critic import make_critic
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
-from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer import Trainer, make_sketch_env
 
 SYMBOLS = ["north", "east", "south", "west"]
 
@@ -265,3 +266,43 @@ def test_cli_runs_env_cliff(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     assert "updates 2" in res.stdout and "env steps 64" in res.stdout
     assert "path 1" in res.stdout and (tmp_path / "learning_curve.png").exists()
+
+
+# ---------------------------------------------------------------------- learning
+def progress_rate(trainer, cfg, steps=150):
+    """Mean reward per env step (progress along the path, in tiles) of the actor on fresh ants."""
+    env = make_sketch_env(cfg, 16, seed=123)
+    total = 0.0
+    with torch.random.fork_rng(), torch.no_grad():
+        torch.manual_seed(5)
+        td = env.reset()
+        for _ in range(steps):
+            data, td = env.step_and_maybe_reset(trainer.actor(td))
+            total += float(data["next", "reward"].sum())
+    return total / (16 * steps)
+
+
+def test_short_training_moves_the_ant_along_its_path():
+    """~35 s of PPO on the single-segment path "east": the progress reward goes up."""
+    cfg = cliff_cfg(
+        env={"n_envs": 16, "tasks": ["path 1"], "progress_reward": 1.0, "fall_penalty": 0.0},
+        agent={"hidden": [64, 64], "critic_hidden": [64, 64], "stop_bias": -7.0},
+        loss={"epochs": 10, "minibatches": 4, "entropy_coef": 0.0, "critic_coef": 0.5},
+        optim={"max_grad_norm": 0.5},
+        collector={"frames_per_batch": 1024, "max_updates": 60},
+        eval={"every": 0},
+    )
+    threads = torch.get_num_threads()
+    try:
+        trainer = Trainer(cfg)
+        before = progress_rate(trainer, cfg)
+        start = time.perf_counter()
+        trainer.train()
+        minutes = (time.perf_counter() - start) / 60
+        after = progress_rate(trainer, cfg)
+    finally:
+        torch.set_num_threads(threads)
+    print(f"progress per step {before:.4f} -> {after:.4f} tiles in {trainer.frames} steps, "
+          f"{minutes:.2f} min")  # fmt: skip
+    assert before < 1e-3  # the untrained ant wobbles about its start
+    assert after > before + 1.5e-3  # ~0.09 m/s more along the path, averaged over fresh ants

@@ -10,8 +10,8 @@ In a continuous world ``A+ = A x {go, STOP}`` is two action entries (see
   (``Phi((-1 - mu) / sigma)`` and ``1 - Phi((1 - mu) / sigma)``), so the stored action is the
   one the world runs and its log-probability is exact; ``sigma_b`` is a learned,
   state-independent scale per symbol;
-- a 2-way STOP head (logits ``[go, stop]``, the STOP logit's bias -3 at init, as in the
-  authors' discrete agent).
+- a 2-way STOP head (logits ``[go, stop]``; the STOP logit's bias is -3 at init by default,
+  as in the authors' discrete agent; ``recipe=cliff`` sets -7 for its 500-step subtasks).
 
 The joint log-probability, used by the policy gradient and PPO's ratio, is
 

@@ -434,7 +434,7 @@ class Trainer:
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2, loc="lower right")
-        ax.set_title("modular agent, crafting world")
+        ax.set_title(f"modular agent, {_get(self.cfg, 'env.name', 'craft')} world")
         fig.tight_layout()
         path = self.run_dir / "learning_curve.png"
         self.run_dir.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,7 @@
 # @package _global_
 # Cliff world (SPEC §5) with continuous subpolicies (torchrl_sketch/continuous.py): per symbol
-# a clipped Normal over the 8 ant torques (learned state-independent std) and a STOP head
-# (bias -3), an MLP task critic, observations standardized by running statistics; PPO with
+# a clipped Normal over the 8 ant torques (learned state-independent std) and a STOP head,
+# an MLP task critic, observations standardized by running statistics; PPO with
 # GAE (gamma 0.99, lambda 0.95), standardized advantages and Adam: the usual MuJoCo recipe.
 # `python -m torchrl_sketch.train env=cliff agent=modular recipe=cliff`.
 defaults:
@@ -11,9 +11,23 @@ defaults:
 
 env:
   n_envs: 32
+  # Reward weights for learning (the world's defaults: 0.1 per tile, +1 goal, -1 fall).
+  # Measured on the 4 single-segment paths (completion ~0.2 in each case, 0.4-1.7M steps):
+  # - 1 per tile, no fall penalty: the ant learns to thrash in any direction (falls end 72% of
+  #   episodes; the successes are lunges onto 1-tile paths);
+  # - a fall penalty (0.5 or 1): a STOP on the last symbol ends the episode at 0, safer than
+  #   walking on, and PPO learns to quit (71-74% of episodes end by STOP);
+  # - 5 per tile: the subpolicies do learn their direction (north moves +y, ...).
+  # Hence a dominant progress reward and no explicit fall penalty: a fall still ends the
+  # episode and forfeits the progress and the goal bonus still to come.
+  progress_reward: 5.0      # per tile of progress
+  fall_penalty: 0.0
 agent:
   hidden: [64, 64]          # subpolicy MLP (tanh)
   activation: tanh
+  stop_bias: -7.0           # subtasks of up to 500 steps: p(STOP) ~ 1e-3 per step at init;
+                            # the paper's -3 (p ~ 0.05, for 15-step subtasks) gave 12-step
+                            # episodes and completion 0.03 after 140k steps here
   log_std_init: -0.5
   obs_norm: true
   critic_hidden: [64, 64]   # MLP critic with one output per task (null: the paper's linear critic)
@@ -33,6 +47,6 @@ collector:
   frames_per_batch: 2048    # 64 steps of each of the 32 ants per update
   max_episodes: null
 eval:
-  every: 10
+  every: 50
   episodes_per_task: 16
   n_envs: 32
