@@ -48,6 +48,7 @@ from tensordict.nn import (
 from tensordict.utils import NestedKey
 from torch import nn
 
+from torchrl_sketch.config import cfg_get as _cfg
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import _grouped
 
@@ -542,13 +543,6 @@ class ContinuousSketchLoss(SketchActorCriticLoss):
 
 
 # ---------------------------------------------------------------------- from a config
-def _cfg(cfg: Mapping, path: str, default: Any = None) -> Any:
-    node: Any = cfg
-    for part in path.split("."):
-        if not isinstance(node, Mapping) or part not in node or node[part] is None:
-            return default
-        node = node[part]
-    return node
 
 
 def make_continuous_agent(

@@ -24,6 +24,7 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_sketch.config import cfg_get as _get
 from torchrl_sketch.continuous import ContinuousSketchLoss, make_continuous_agent
 from torchrl_sketch.critic import make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
@@ -60,15 +61,6 @@ class TrainingDiverged(RuntimeError):
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be loaded into this run (and why)."""
-
-
-def _get(cfg: Mapping, path: str, default: Any = None) -> Any:
-    node: Any = cfg
-    for part in path.split("."):
-        if not isinstance(node, Mapping) or part not in node or node[part] is None:
-            return default
-        node = node[part]
-    return node
 
 
 def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv | MazeEnv | CliffEnv:
