@@ -89,25 +89,31 @@ def scalar_craft_rate(seconds: float) -> float:
             return steps / elapsed
 
 
-def craft_main(args) -> None:
-    if args.batches is None:
-        args.batches = [1, 64, 1024, 4096, 16384]
-    ref = scalar_craft_rate(args.seconds)
-    print(f"scalar reference (tests/scalar_craft.py, 1 env, 1 core): {ref:,.0f} steps/s")
+def batch_table(make, ref: float, args) -> float | None:
+    """Prints world loop / sketch loop / sketch rollout rates per batch; returns batch 4096's."""
     print(
         f"{'batch':>7} {'world loop':>14} {'sketch loop':>14} {'sketch rollout':>15} {'x scalar':>9}"
     )
     headline = None
     for b in args.batches:
-        world = loop_rate(make_craft(b, False), args.seconds)
-        sketch = loop_rate(make_craft(b, True), args.seconds)
-        roll = rollout_rate(make_craft(b, True), args.seconds) if b <= 4096 else float("nan")
+        world = loop_rate(make(b, False), args.seconds)
+        sketch = loop_rate(make(b, True), args.seconds)
+        roll = rollout_rate(make(b, True), args.seconds) if b <= 4096 else float("nan")
         print(
             f"{b:>7} {world:>14,.0f} {sketch:>14,.0f} {roll:>15,.0f} {world / ref:>8.1f}x",
             flush=True,
         )
         if b == 4096:
             headline = world
+    return headline
+
+
+def craft_main(args) -> None:
+    if args.batches is None:
+        args.batches = [1, 64, 1024, 4096, 16384]
+    ref = scalar_craft_rate(args.seconds)
+    print(f"scalar reference (tests/scalar_craft.py, 1 env, 1 core): {ref:,.0f} steps/s")
+    headline = batch_table(make_craft, ref, args)
     if 4096 in args.batches:
         u8 = loop_rate(make_craft(4096, False, torch.uint8), args.seconds)
         print(
@@ -149,20 +155,7 @@ def maze_main(args) -> None:
         args.batches = [1, 64, 1024, 4096, 16384]
     ref = scalar_maze_rate(args.seconds)
     print(f"scalar reference (tests/scalar_maze.py, 1 env, 1 core): {ref:,.0f} steps/s")
-    print(
-        f"{'batch':>7} {'world loop':>14} {'sketch loop':>14} {'sketch rollout':>15} {'x scalar':>9}"
-    )
-    headline = None
-    for b in args.batches:
-        world = loop_rate(make_maze(b, False), args.seconds)
-        sketch = loop_rate(make_maze(b, True), args.seconds)
-        roll = rollout_rate(make_maze(b, True), args.seconds) if b <= 4096 else float("nan")
-        print(
-            f"{b:>7} {world:>14,.0f} {sketch:>14,.0f} {roll:>15,.0f} {world / ref:>8.1f}x",
-            flush=True,
-        )
-        if b == 4096:
-            headline = world
+    headline = batch_table(make_maze, ref, args)
     if headline is not None:
         print(
             f"maze: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
