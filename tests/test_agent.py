@@ -77,6 +77,45 @@ def test_sparse_critic_equals_dense_and_uint8_observations(variant):
     )
 
 
+@pytest.mark.parametrize("variant", CRITICS)
+@pytest.mark.parametrize("sparse", [False, True])
+def test_per_step_critic_keeps_one_function_per_sketch_position(variant, sparse):
+    torch.manual_seed(4)
+    critic = make_critic(variant, 12, 3, sparse=sparse, n_steps=4)
+    assert critic.in_keys == ["observation", "task", "sketch_step"]
+    m = critic.module
+    with torch.no_grad():
+        m.weight.normal_()
+        m.bias.normal_()
+    obs = (torch.rand(30, 12) > 0.5).float()
+    task = torch.randint(0, 3, (30,))
+    step = torch.randint(0, 6, (30,))  # positions past n_steps share the last copy
+    td = TensorDict({"observation": obs, "task": task, "sketch_step": step}, batch_size=[30])
+    got = critic(td)["state_value"].squeeze(-1)
+    g = (task if variant in ("task+state", "task") else torch.zeros_like(task)) * 4
+    g = g + step.clamp_max(3)
+    want = m.bias[g] + ((obs * m.weight[g]).sum(1) if m.weight.shape[1] else 0)
+    assert torch.allclose(got, want, atol=1e-5)
+    # a sample trains its own (task, position) function only
+    m.zero_grad()
+    critic(td[:1])["state_value"].sum().backward()
+    touched = (m.bias.grad != 0).nonzero().squeeze(-1).tolist()
+    assert touched == [int(g[0])]
+    with pytest.raises(ValueError, match="needs the sketch_step"):
+        m(obs, task)
+    with pytest.raises(ValueError, match="n_steps=0"):
+        make_critic(variant, 12, 3, n_steps=0)
+
+
+def test_trainer_per_step_critic_reads_the_sketch_step():
+    trainer = Trainer(small_cfg(agent={"critic_per_step": True}, collector={"max_updates": 2}))
+    assert trainer.critic.in_keys[-1] == "sketch_step"
+    assert trainer.critic.module.bias.shape == (10 * trainer.env.max_sketch_len,)
+    assert trainer.train()["updates"] == 2
+    with pytest.raises(ValueError, match="critic_per_step='yes'"):
+        Trainer(small_cfg(agent={"critic_per_step": "yes"}))
+
+
 def test_advantage_normalization_standardizes_trained_samples():
     env = SketchEnv(CraftEnv(batch_size=[4], seed=0))
     actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions))
@@ -441,3 +480,66 @@ def test_evaluation_is_not_biased_towards_quick_episodes():
     completion = evaluate(_QuickWinsEnv(200), lambda td: td, episodes_per_task=400)
     # counting episodes as they finish would report about 0.9 (ten quick wins per slow loss)
     assert torch.allclose(completion, torch.full((2,), 0.5), atol=0.06), completion
+
+
+def test_minibatch_features_come_from_the_whole_batch(monkeypatch):
+    import torchrl_sketch.sparse as sparse_mod
+
+    x = ((torch.rand(50, 16) > 0.7) * torch.randint(1, 4, (50, 16))).float()
+    x[[0, 7, 49]] = 0  # rows without any feature, first and last included
+    full = sparse_mod.nonzero_features(x)
+    index = torch.randperm(50)[:23]
+    index[0] = 7
+    got, want = sparse_mod.select_rows(full, index), sparse_mod.nonzero_features(x[index])
+    for a, b in zip(got, want):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="features of 23 rows"):
+        sparse_mod.remember(x, got)
+    # PPO-style minibatches: one nonzero() per update, and the very same parameters
+    cfg = small_cfg(
+        loss={"epochs": 2, "minibatches": 4, "clip_epsilon": 0.2},
+        agent={"first_layer": "sparse"},
+        collector={"max_updates": 2},
+    )
+    calls = []
+    real = torch.Tensor.nonzero
+
+    def counting(self, *a, **k):
+        calls.append(tuple(self.shape))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(torch.Tensor, "nonzero", counting)
+    runs = {}
+    for reuse in (False, True):
+        calls.clear()
+        trainer = Trainer(cfg)
+        if not reuse:
+            trainer._reads_sparse = lambda: False
+        trainer.train()
+        runs[reuse] = (params(trainer), calls.count((20, 1024)))
+    assert torch.equal(runs[False][0], runs[True][0])
+    assert runs[False][1] == 2 * 2 * 4 and runs[True][1] == 0  # 2 updates x 2 epochs x 4
+
+
+def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_resume(tmp_path):
+    cfg = small_cfg(optim={"lr": 1e-3, "lr_final": 2e-4, "anneal_frames": 160})
+    trainer = Trainer(cfg, run_dir=tmp_path / "a")
+    seen = []
+    real = trainer._update
+
+    def spy(batch):
+        out = real(batch)
+        seen.append(out["lr"])
+        return out
+
+    trainer._update = spy
+    trainer.train()  # 4 updates of 80 env steps each: lr after 80, 160, 240, 320 steps
+    assert seen == pytest.approx([6e-4, 2e-4, 2e-4, 2e-4])
+    resumed = Trainer(
+        small_cfg(optim={"lr": 5e-4}, checkpoint={"resume": str(tmp_path / "a" / "checkpoint.pt")},
+                  collector={"max_updates": 5})  # fmt: skip
+    )
+    resumed.train()
+    assert resumed.optim.param_groups[0]["lr"] == pytest.approx(5e-4)
+    with pytest.raises(ValueError, match="give both"):
+        Trainer(small_cfg(optim={"lr_final": 1e-4}))

@@ -468,8 +468,9 @@ class TaskMLPCritic(nn.Module):
     """``c_tau(s)``: an MLP over the (standardized) state with one output per task (paper §3's
     task-conditioned critic, with a hidden layer: the ant's value is far from linear).
 
-    ``variant="state"`` has one output shared by every task. ``(N, 1)`` from ``(N, in_dim)``
-    and ``(N,)``.
+    ``variant="state"`` has one output shared by every task. ``n_steps > 1``: one output per
+    (task, sketch position), and ``forward`` takes the ``sketch_step`` too. ``(N, 1)`` from
+    ``(N, in_dim)`` and ``(N,)``.
     """
 
     def __init__(
@@ -479,6 +480,7 @@ class TaskMLPCritic(nn.Module):
         hidden: int | Sequence[int] = (64, 64),
         variant: str = "task+state",
         norm: RunningNorm | None = None,
+        n_steps: int = 1,
     ) -> None:
         super().__init__()
         if variant not in ("task+state", "state"):
@@ -487,19 +489,31 @@ class TaskMLPCritic(nn.Module):
                 "(the 'task' and 'none' critics ignore the state: use the linear critic)"
             )
         hidden = [int(hidden)] if isinstance(hidden, int) else [int(h) for h in hidden]
-        self.variant, self.n_tasks = variant, n_tasks
+        if int(n_steps) < 1:
+            raise ValueError(f"critic n_steps={n_steps}: expected >= 1 (1: not per sketch step)")
+        self.variant, self.n_tasks, self.n_steps = variant, n_tasks, int(n_steps)
         self.norm = RunningNorm(in_dim) if norm is None else norm
         layers: list[nn.Module] = []
         for a, b in zip([in_dim, *hidden[:-1]], hidden):
             layers += [nn.Linear(a, b), nn.Tanh()]
-        layers.append(nn.Linear(hidden[-1], n_tasks if variant == "task+state" else 1))
+        outputs = (n_tasks if variant == "task+state" else 1) * self.n_steps
+        layers.append(nn.Linear(hidden[-1], outputs))
         self.net = nn.Sequential(*layers)
 
-    def forward(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
+    ) -> torch.Tensor:
         batch = observation.shape[:-1]
         out = self.net(self.norm(observation.reshape(-1, observation.shape[-1])))
-        if self.variant == "task+state":
-            out = out.gather(1, task.reshape(-1, 1).long())
+        g = task.reshape(-1).long() if self.variant == "task+state" else torch.zeros_like(
+            task.reshape(-1), dtype=torch.long
+        )
+        if self.n_steps > 1:
+            if sketch_step is None:
+                raise ValueError(f"a critic with n_steps={self.n_steps} needs the sketch_step")
+            g = g * self.n_steps + sketch_step.reshape(-1).long().clamp_max(self.n_steps - 1)
+        if out.shape[1] > 1:
+            out = out.gather(1, g[:, None])
         return out.reshape(*batch, 1)
 
 
@@ -554,9 +568,10 @@ def make_continuous_agent(
     ``agent.log_std_init``, ``agent.activation``, ``agent.obs_norm`` (standardize observations
     with running statistics, shared by actor and critic), ``agent.critic`` and
     ``agent.critic_hidden`` (a list: an MLP critic, :class:`TaskMLPCritic`; empty or null: the
-    paper's linear critic of :func:`~torchrl_sketch.critic.make_critic`).
+    paper's linear critic of :func:`~torchrl_sketch.critic.make_critic`) and
+    ``agent.critic_per_step`` (one value function per sketch position).
     """
-    from torchrl_sketch.critic import make_critic
+    from torchrl_sketch.critic import critic_steps, make_critic
 
     obs_dim = env.observation_spec["observation"].shape[-1]
     spec = env.full_action_spec["action"]
@@ -576,12 +591,15 @@ def make_continuous_agent(
     actor = ContinuousSketchActor(policy, low, high)
     variant = _cfg(cfg, "agent.critic", "task+state")
     critic_hidden = _cfg(cfg, "agent.critic_hidden")
+    n_steps = critic_steps(cfg, env)
     if critic_hidden:
         critic = TensorDictModule(
-            TaskMLPCritic(obs_dim, len(env.task_names), critic_hidden, variant, policy.norm),
-            in_keys=["observation", "task"],
+            TaskMLPCritic(
+                obs_dim, len(env.task_names), critic_hidden, variant, policy.norm, n_steps
+            ),
+            in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
             out_keys=["state_value"],
         )
     else:
-        critic = make_critic(variant, obs_dim, len(env.task_names))
+        critic = make_critic(variant, obs_dim, len(env.task_names), n_steps=n_steps)
     return policy, actor, critic

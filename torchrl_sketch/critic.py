@@ -8,6 +8,10 @@ Variants:
     ``state``: one linear function of the state shared by all tasks;
     ``task``: one scalar per task;
     ``none``: a single scalar.
+
+``n_steps > 1`` (beyond the paper) gives each of those functions one copy per sketch position:
+the critic also reads ``sketch_step``, so a task's value can differ between subtasks. The
+crafting world's inventory hints at the position; the maze's 12 sensors do not.
 """
 
 from __future__ import annotations
@@ -16,9 +20,10 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from torchrl_sketch.config import cfg_get
 from torchrl_sketch.sparse import nonzero_features
 
-__all__ = ["CRITICS", "TaskCritic", "make_critic"]
+__all__ = ["CRITICS", "TaskCritic", "critic_steps", "make_critic"]
 
 CRITICS = ("task+state", "state", "task", "none")
 
@@ -50,39 +55,50 @@ class TaskCritic(nn.Module):
 
     ``sparse=True`` computes the same linear function from the non-zero features only (an
     ``embedding_bag``), which is much cheaper on the crafting world's mostly-zero features.
+    ``n_steps > 1``: one function per (task, sketch position); ``forward`` then takes the
+    ``sketch_step`` too (positions at or past ``n_steps`` share the last copy).
     """
 
-    def __init__(self, variant: str, in_dim: int, n_tasks: int, sparse: bool = False) -> None:
+    def __init__(
+        self, variant: str, in_dim: int, n_tasks: int, sparse: bool = False, n_steps: int = 1
+    ) -> None:
         super().__init__()
         if variant not in CRITICS:
             raise ValueError(f"critic variant {variant!r} unknown; expected one of {list(CRITICS)}")
+        if int(n_steps) < 1:
+            raise ValueError(f"critic n_steps={n_steps}: expected >= 1 (1: not per sketch step)")
         self.variant, self.in_dim, self.n_tasks = variant, in_dim, n_tasks
-        self.sparse = bool(sparse)
-        rows = n_tasks if variant in ("task+state", "task") else 1
-        cols = in_dim if variant in ("task+state", "state") else 0
-        self.weight = nn.Parameter(torch.zeros(rows, cols))
+        self.sparse, self.n_steps = bool(sparse), int(n_steps)
+        self.per_task = variant in ("task+state", "task")
+        self.reads_state = variant in ("task+state", "state")
+        rows = (n_tasks if self.per_task else 1) * self.n_steps
+        self.weight = nn.Parameter(torch.zeros(rows, in_dim if self.reads_state else 0))
         self.bias = nn.Parameter(torch.zeros(rows))
 
-    def forward(self, observation: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
+    ) -> torch.Tensor:
         batch = observation.shape[:-1]
         x = observation if observation.ndim == 2 else observation.reshape(-1, observation.shape[-1])
-        t = task.reshape(-1).long()
-        if self.sparse and self.variant in ("task+state", "state") and x.shape[0]:
+        # the row of each sample's own function: its task (or 0), then its sketch position
+        g = task.reshape(-1).long() if self.per_task else x.new_zeros(x.shape[0], dtype=torch.long)
+        if self.n_steps > 1:
+            if sketch_step is None:
+                raise ValueError(f"a critic with n_steps={self.n_steps} needs the sketch_step")
+            g = g * self.n_steps + sketch_step.reshape(-1).long().clamp_max(self.n_steps - 1)
+        if not self.reads_state:
+            return self.bias[g].reshape(*batch, 1)
+        if self.sparse and x.shape[0]:
             # the same linear function from the non-zero features only (they are few)
             f = nonzero_features(x)
-            w = t[f.rows] * self.in_dim + f.cols if self.variant == "task+state" else f.cols
+            w = g[f.rows] * self.in_dim + f.cols
             values = _SparseDot.apply(self.weight.view(-1), w, f.rows, f.values, x.shape[0])
-            values = values + self.bias[t if self.variant == "task+state" else 0]
-            return values.reshape(*batch, 1)
+            return (values + self.bias[g]).reshape(*batch, 1)
         x = x.float()
-        if self.variant == "task+state":  # all tasks at once (one matmul), then the row's own
-            values = torch.addmm(self.bias, x, self.weight.t()).gather(1, t[:, None]).squeeze(1)
-        elif self.variant == "state":
+        if self.weight.shape[0] == 1:
             values = x @ self.weight[0] + self.bias[0]
-        elif self.variant == "task":
-            values = self.bias[t]
-        else:
-            values = self.bias[0].expand(x.shape[0])
+        else:  # every function at once (one matmul), then the row's own
+            values = torch.addmm(self.bias, x, self.weight.t()).gather(1, g[:, None]).squeeze(1)
         return values.reshape(*batch, 1)
 
 
@@ -90,19 +106,35 @@ def make_critic(
     variant: str,
     in_dim: int,
     n_tasks: int,
-    in_keys: tuple[str, str] = ("observation", "task"),
+    in_keys: tuple[str, ...] = ("observation", "task"),
     out_key: str = "state_value",
     sparse: bool = False,
+    n_steps: int = 1,
 ) -> TensorDictModule:
     """The task critic as a TensorDictModule reading ``in_keys`` and writing ``out_key``.
+
+    With ``n_steps > 1`` (a function per sketch position) it reads ``"sketch_step"`` as well,
+    unless ``in_keys`` already names three keys.
 
     Examples:
         >>> critic = make_critic("task+state", in_dim=1024, n_tasks=10)
         >>> critic.in_keys, critic.out_keys
         (['observation', 'task'], ['state_value'])
     """
+    keys = list(in_keys)
+    if n_steps > 1 and len(keys) == 2:
+        keys.append("sketch_step")
     return TensorDictModule(
-        TaskCritic(variant, in_dim, n_tasks, sparse=sparse),
-        in_keys=list(in_keys),
+        TaskCritic(variant, in_dim, n_tasks, sparse=sparse, n_steps=n_steps),
+        in_keys=keys,
         out_keys=[out_key],
     )
+
+
+def critic_steps(cfg, env) -> int:
+    """Copies per task that the config's critic keeps: ``env.max_sketch_len`` when
+    ``agent.critic_per_step`` is true (one value function per sketch position), else 1."""
+    per_step = cfg_get(cfg, "agent.critic_per_step", False)
+    if not isinstance(per_step, bool):
+        raise ValueError(f"agent.critic_per_step={per_step!r}: expected true or false")
+    return int(env.max_sketch_len) if per_step else 1

@@ -26,13 +26,14 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_sketch.config import cfg_get as _get
 from torchrl_sketch.continuous import ContinuousSketchLoss, make_continuous_agent
-from torchrl_sketch.critic import make_critic
+from torchrl_sketch.critic import critic_steps, make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import SketchPolicy, make_actor
 from torchrl_sketch.sketch import SketchEnv
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+from torchrl_sketch.sparse import nonzero_features, remember, select_rows
 
 __all__ = [
     "Trainer",
@@ -206,6 +207,7 @@ class Trainer:
                 obs_dim,
                 len(env.task_names),
                 sparse=_sparse_critic(_get(cfg, "agent.sparse_critic", "auto"), self.policy),
+                n_steps=critic_steps(cfg, env),
             )
         self.loss = (ContinuousSketchLoss if continuous else SketchActorCriticLoss)(
             self.actor,
@@ -230,6 +232,16 @@ class Trainer:
             self.optim = torch.optim.Adam(params, lr=lr, fused=True)
         else:
             raise ValueError(f"unknown optimizer {opt!r}; valid: {list(OPTIMIZERS)}")
+        self.lr = lr
+        self.lr_final = _get(cfg, "optim.lr_final")  # linear decay to it over anneal_frames
+        self.anneal_frames = _get(cfg, "optim.anneal_frames")
+        if (self.lr_final is None) != (self.anneal_frames is None) or (
+            self.anneal_frames is not None and int(self.anneal_frames) < 1
+        ):
+            raise ValueError(
+                f"optim.lr_final={self.lr_final!r} and optim.anneal_frames={self.anneal_frames!r}: "
+                "give both (a linear decay over a positive number of env steps) or neither"
+            )
         self.max_grad_norm = float(_get(cfg, "optim.max_grad_norm", 1.0))
         self.params = params
         cur = _get(cfg, "curriculum", {}) or {}
@@ -296,7 +308,21 @@ class Trainer:
                 self.logger.log_scalar(k, float(v), step=self.frames)
 
     # ------------------------------------------------------------------ one update
+    def lr_now(self) -> float:
+        """The learning rate at ``self.frames`` env steps: ``optim.lr``, decayed linearly to
+        ``optim.lr_final`` over ``optim.anneal_frames`` when those are set."""
+        if self.anneal_frames is None:
+            return self.lr
+        done = min(self.frames / float(self.anneal_frames), 1.0)
+        return self.lr + (float(self.lr_final) - self.lr) * done
+
+    def _set_lr(self) -> None:
+        lr = self.lr_now()  # from the config, also after a resume (the checkpoint's is old)
+        for group in self.optim.param_groups:
+            group["lr"] = lr
+
     def _update(self, batch: TensorDictBase) -> dict[str, float]:
+        self._set_lr()
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
         keys = self.loss.tensor_keys
@@ -308,10 +334,17 @@ class Trainer:
         )  # no "next": smaller minibatches
         n = flat.numel()
         stats: dict[str, float] = {}
+        # the sparse first layer and critic read the non-zero features: find them once for the
+        # whole batch and hand each minibatch its rows (instead of a nonzero() per minibatch)
+        sparse = self._reads_sparse() and self.epochs * self.minibatches > 1
+        feats = nonzero_features(flat.get("observation")) if sparse else None
         for _ in range(self.epochs):
             order = torch.randperm(n) if self.minibatches > 1 else torch.arange(n)
             for chunk in order.chunk(self.minibatches):
-                out = self.loss(flat[chunk])
+                mb = flat[chunk]
+                if feats is not None:
+                    remember(mb.get("observation"), select_rows(feats, chunk))
+                out = self.loss(mb)
                 total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
                 if not torch.isfinite(total):
                     bad = {k: float(v.detach()) for k, v in out.items()}
@@ -328,7 +361,15 @@ class Trainer:
             norm.update(batch["observation"])
         stats = {k: float(v.detach()) for k, v in out.items()}
         stats["grad_norm"] = float(grad_norm)
+        stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
+
+    def _reads_sparse(self) -> bool:
+        stack = getattr(self.policy, "stack", None)
+        critic = getattr(self.critic, "module", None)
+        return getattr(stack, "first_layer", None) == "sparse" or bool(
+            getattr(critic, "sparse", False)
+        )
 
     # ------------------------------------------------------------------ main loop
     def _done(self) -> bool:
