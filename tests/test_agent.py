@@ -536,8 +536,11 @@ def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_
     trainer.train()  # 4 updates of 80 env steps each: lr after 80, 160, 240, 320 steps
     assert seen == pytest.approx([6e-4, 2e-4, 2e-4, 2e-4])
     resumed = Trainer(
-        small_cfg(optim={"lr": 5e-4}, checkpoint={"resume": str(tmp_path / "a" / "checkpoint.pt")},
-                  collector={"max_updates": 5})  # fmt: skip
+        small_cfg(
+            optim={"lr": 5e-4},
+            checkpoint={"resume": str(tmp_path / "a" / "checkpoint.pt")},
+            collector={"max_updates": 5},
+        )  # fmt: skip
     )
     resumed.train()
     assert resumed.optim.param_groups[0]["lr"] == pytest.approx(5e-4)

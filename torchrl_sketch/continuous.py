@@ -505,8 +505,10 @@ class TaskMLPCritic(nn.Module):
     ) -> torch.Tensor:
         batch = observation.shape[:-1]
         out = self.net(self.norm(observation.reshape(-1, observation.shape[-1])))
-        g = task.reshape(-1).long() if self.variant == "task+state" else torch.zeros_like(
-            task.reshape(-1), dtype=torch.long
+        g = (
+            task.reshape(-1).long()
+            if self.variant == "task+state"
+            else torch.zeros_like(task.reshape(-1), dtype=torch.long)
         )
         if self.n_steps > 1:
             if sketch_step is None:
