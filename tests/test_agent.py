@@ -114,6 +114,15 @@ def test_trainer_per_step_critic_reads_the_sketch_step():
     assert trainer.train()["updates"] == 2
     with pytest.raises(ValueError, match="critic_per_step='yes'"):
         Trainer(small_cfg(agent={"critic_per_step": "yes"}))
+    mlp = Trainer(
+        small_cfg(
+            agent={"critic_per_step": True, "critic_hidden": [8]}, collector={"max_updates": 2}
+        )
+    )
+    assert mlp.critic.in_keys == ["observation", "task", "sketch_step"]
+    before = [p.detach().clone() for p in mlp.critic.parameters()]
+    assert mlp.train()["updates"] == 2
+    assert any(not torch.equal(a, b) for a, b in zip(before, mlp.critic.parameters()))
 
 
 def test_advantage_normalization_standardizes_trained_samples():
@@ -516,9 +525,11 @@ def test_minibatch_features_come_from_the_whole_batch(monkeypatch):
         if not reuse:
             trainer._reads_sparse = lambda: False
         trainer.train()
-        runs[reuse] = (params(trainer), calls.count((20, 1024)))
+        runs[reuse] = (params(trainer), calls.count((20, 1024)), calls.count((80, 1024)))
     assert torch.equal(runs[False][0], runs[True][0])
     assert runs[False][1] == 2 * 2 * 4 and runs[True][1] == 0  # 2 updates x 2 epochs x 4
+    # per update, the value estimator's states and next states; the batch's are those states
+    assert runs[True][2] == 2 * 2
 
 
 def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_resume(tmp_path):

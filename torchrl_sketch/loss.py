@@ -154,8 +154,11 @@ class SketchActorCriticLoss(LossModule):
         hp["gamma"] = self._gamma
         if "lmbda" in hp:
             hp["lmbda"] = self._lmbda
-        # plain calls, not torch.vmap, over (state, next state): sparse critics use nonzero()
+        # plain calls, not torch.vmap, over (state, next state): sparse critics use nonzero();
+        # one chunk: the critic reads states and next states in two calls on the batch's own
+        # tensors (no stacked copy), so the sparse features found there serve the minibatches
         hp["deactivate_vmap"] = True
+        hp["num_chunks"] = 1
         hp.update(hyperparams)
         hp.pop("differentiable", None)
         self._value_estimator = _ESTIMATORS[value_type](value_network=self.critic_network, **hp)

@@ -20,12 +20,18 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_sketch.config import cfg_get as _get
-from torchrl_sketch.continuous import ContinuousSketchLoss, make_continuous_agent
+from torchrl_sketch.continuous import (
+    ContinuousSketchLoss,
+    RunningNorm,
+    TaskMLPCritic,
+    make_continuous_agent,
+)
 from torchrl_sketch.critic import critic_steps, make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
@@ -202,13 +208,24 @@ class Trainer:
                 first_layer=_first_layer(_get(cfg, "agent.first_layer", "auto"), obs_dim),
             )
             self.actor = make_actor(self.policy)
-            self.critic = make_critic(
-                _get(cfg, "agent.critic", "task+state"),
-                obs_dim,
-                len(env.task_names),
-                sparse=_sparse_critic(_get(cfg, "agent.sparse_critic", "auto"), self.policy),
-                n_steps=critic_steps(cfg, env),
-            )
+            critic_hidden = _get(cfg, "agent.critic_hidden")
+            if critic_hidden:  # beyond the paper: an MLP critic (as the cliff world's)
+                n_steps = critic_steps(cfg, env)
+                self.critic = TensorDictModule(
+                    TaskMLPCritic(obs_dim, len(env.task_names), critic_hidden,
+                                  _get(cfg, "agent.critic", "task+state"),
+                                  RunningNorm(obs_dim, enabled=False), n_steps),
+                    in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
+                    out_keys=["state_value"],
+                )  # fmt: skip
+            else:  # the paper's linear critic
+                self.critic = make_critic(
+                    _get(cfg, "agent.critic", "task+state"),
+                    obs_dim,
+                    len(env.task_names),
+                    sparse=_sparse_critic(_get(cfg, "agent.sparse_critic", "auto"), self.policy),
+                    n_steps=critic_steps(cfg, env),
+                )
         self.loss = (ContinuousSketchLoss if continuous else SketchActorCriticLoss)(
             self.actor,
             self.critic,
@@ -341,7 +358,9 @@ class Trainer:
         for _ in range(self.epochs):
             order = torch.randperm(n) if self.minibatches > 1 else torch.arange(n)
             for chunk in order.chunk(self.minibatches):
-                mb = flat[chunk]
+                # index_select copies whole rows (``flat[chunk]`` gathers element by element,
+                # ~15x slower on the observation)
+                mb = flat.apply(lambda v, c=chunk: v.index_select(0, c), batch_size=[chunk.numel()])
                 if feats is not None:
                     remember(mb.get("observation"), select_rows(feats, chunk))
                 out = self.loss(mb)
