@@ -557,3 +557,29 @@ def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_
     assert resumed.optim.param_groups[0]["lr"] == pytest.approx(5e-4)
     with pytest.raises(ValueError, match="give both"):
         Trainer(small_cfg(optim={"lr_final": 1e-4}))
+
+
+def test_sparse_mlp_critic_equals_the_dense_one():
+    from torchrl_sketch.continuous import RunningNorm, TaskMLPCritic
+
+    torch.manual_seed(5)
+    dense = TaskMLPCritic(16, 3, [8, 8], norm=RunningNorm(16, enabled=False), n_steps=2)
+    sparse = TaskMLPCritic(
+        16, 3, [8, 8], norm=RunningNorm(16, enabled=False), n_steps=2, sparse=True
+    )
+    with torch.no_grad():
+        sparse.first_weight.copy_(dense.net[0].weight.t())
+        sparse.first_bias.copy_(dense.net[0].bias)
+        for a, b in zip(sparse.net[1:], dense.net[2:]):
+            if isinstance(a, torch.nn.Linear):
+                a.weight.copy_(b.weight)
+                a.bias.copy_(b.bias)
+    obs = ((torch.rand(25, 16) > 0.7) * torch.randint(1, 3, (25, 16))).to(torch.uint8)
+    task, step = torch.randint(0, 3, (25,)), torch.randint(0, 2, (25,))
+    want, got = dense(obs.float(), task, step), sparse(obs, task, step)
+    assert got.shape == (25, 1) and torch.allclose(got, want, atol=1e-5)
+    got.sum().backward()
+    want.sum().backward()
+    assert torch.allclose(sparse.first_weight.grad, dense.net[0].weight.grad.t(), atol=1e-5)
+    with pytest.raises(ValueError, match="disabled norm"):
+        TaskMLPCritic(16, 3, [8], sparse=True)

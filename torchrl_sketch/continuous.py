@@ -51,6 +51,7 @@ from torch import nn
 from torchrl_sketch.config import cfg_get as _cfg
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import _grouped
+from torchrl_sketch.sparse import nonzero_features
 
 __all__ = [
     "RunningNorm",
@@ -470,7 +471,9 @@ class TaskMLPCritic(nn.Module):
 
     ``variant="state"`` has one output shared by every task. ``n_steps > 1``: one output per
     (task, sketch position), and ``forward`` takes the ``sketch_step`` too. ``(N, 1)`` from
-    ``(N, in_dim)`` and ``(N,)``.
+    ``(N, in_dim)`` and ``(N,)``. ``sparse=True`` computes the first layer from the non-zero
+    features only (an ``embedding_bag``, as the subpolicies' sparse first layer: the crafting
+    world's wide one-hot features); it takes no observation standardization.
     """
 
     def __init__(
@@ -481,6 +484,7 @@ class TaskMLPCritic(nn.Module):
         variant: str = "task+state",
         norm: RunningNorm | None = None,
         n_steps: int = 1,
+        sparse: bool = False,
     ) -> None:
         super().__init__()
         if variant not in ("task+state", "state"):
@@ -498,13 +502,28 @@ class TaskMLPCritic(nn.Module):
             layers += [nn.Linear(a, b), nn.Tanh()]
         outputs = (n_tasks if variant == "task+state" else 1) * self.n_steps
         layers.append(nn.Linear(hidden[-1], outputs))
+        self.sparse = bool(sparse)
+        if self.sparse:  # the first Linear as a (features, hidden) table for embedding_bag
+            if self.norm.enabled:
+                raise ValueError("a sparse MLP critic reads the raw features: pass a disabled norm")
+            first = layers.pop(0)
+            self.first_weight = nn.Parameter(first.weight.detach().t().contiguous())
+            self.first_bias = nn.Parameter(first.bias.detach().clone())
         self.net = nn.Sequential(*layers)
 
     def forward(
         self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
     ) -> torch.Tensor:
         batch = observation.shape[:-1]
-        out = self.net(self.norm(observation.reshape(-1, observation.shape[-1])))
+        x = observation.reshape(-1, observation.shape[-1])
+        if self.sparse:
+            f = nonzero_features(x)
+            pre = nn.functional.embedding_bag(
+                f.cols, self.first_weight, f.offsets, mode="sum", per_sample_weights=f.values
+            )
+            out = self.net(pre + self.first_bias)
+        else:
+            out = self.net(self.norm(x))
         g = (
             task.reshape(-1).long()
             if self.variant == "task+state"

@@ -214,7 +214,8 @@ class Trainer:
                 self.critic = TensorDictModule(
                     TaskMLPCritic(obs_dim, len(env.task_names), critic_hidden,
                                   _get(cfg, "agent.critic", "task+state"),
-                                  RunningNorm(obs_dim, enabled=False), n_steps),
+                                  RunningNorm(obs_dim, enabled=False), n_steps,
+                                  sparse=self.policy.stack.first_layer == "sparse"),
                     in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
                     out_keys=["state_value"],
                 )  # fmt: skip

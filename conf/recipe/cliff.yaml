@@ -31,6 +31,8 @@ agent:
   log_std_init: -0.5
   obs_norm: true
   critic_hidden: [64, 64]   # MLP critic with one output per task (null: the paper's linear critic)
+  critic_per_step: true     # ... and per sketch position (the value of a state depends on the
+                            # segments still to walk)
 loss:
   gamma: 0.99
   lmbda: 0.95

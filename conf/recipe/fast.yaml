@@ -1,11 +1,17 @@
 # @package _global_
 # Improved recipe (beyond the paper): PPO-style clipped multi-epoch updates with GAE (lambda
-# 0.95) and standardized advantages, Adam, many worlds stepped together and large batches.
-# Same agent, critic, curriculum and data as the paper's.
+# 0.95) and standardized advantages, Adam, many worlds stepped together and large batches,
+# and a stronger task critic: an MLP (64-64 tanh) with one value per (task, sketch position).
+# Same subpolicies, curriculum and data as the paper's.
+# Measured (10-min maze runs, threads=1): the paper's linear critic 0.85; one per sketch
+# position 0.87 (the maze's 12 sensors do not show the position); the MLP per position 0.93.
 defaults:
   - override /loss: ppo
   - override /optim: adam
 
+agent:
+  critic_per_step: true     # one value function per (task, sketch position)
+  critic_hidden: [64, 64]   # MLP critic (sparse first layer on the crafting features)
 env:
   n_envs: 1024
 collector:
