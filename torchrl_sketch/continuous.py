@@ -49,6 +49,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_sketch.config import cfg_get as _cfg
+from torchrl_sketch.critic import critic_steps, make_critic, value_group
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import _grouped
 from torchrl_sketch.sparse import nonzero_features
@@ -524,15 +525,7 @@ class TaskMLPCritic(nn.Module):
             out = self.net(pre + self.first_bias)
         else:
             out = self.net(self.norm(x))
-        g = (
-            task.reshape(-1).long()
-            if self.variant == "task+state"
-            else torch.zeros_like(task.reshape(-1), dtype=torch.long)
-        )
-        if self.n_steps > 1:
-            if sketch_step is None:
-                raise ValueError(f"a critic with n_steps={self.n_steps} needs the sketch_step")
-            g = g * self.n_steps + sketch_step.reshape(-1).long().clamp_max(self.n_steps - 1)
+        g = value_group(task, sketch_step, self.variant == "task+state", self.n_steps)
         if out.shape[1] > 1:
             out = out.gather(1, g[:, None])
         return out.reshape(*batch, 1)
@@ -592,7 +585,6 @@ def make_continuous_agent(
     paper's linear critic of :func:`~torchrl_sketch.critic.make_critic`) and
     ``agent.critic_per_step`` (one value function per sketch position).
     """
-    from torchrl_sketch.critic import critic_steps, make_critic
 
     obs_dim = env.observation_spec["observation"].shape[-1]
     spec = env.full_action_spec["action"]

@@ -23,7 +23,7 @@ from torch import nn
 from torchrl_sketch.config import cfg_get
 from torchrl_sketch.sparse import nonzero_features
 
-__all__ = ["CRITICS", "TaskCritic", "critic_steps", "make_critic"]
+__all__ = ["CRITICS", "TaskCritic", "critic_steps", "make_critic", "value_group"]
 
 CRITICS = ("task+state", "state", "task", "none")
 
@@ -48,6 +48,21 @@ class _SparseDot(torch.autograd.Function):
             0, index, grad.index_select(0, rows) * values
         )
         return grad_weight, None, None, None, None
+
+
+def value_group(
+    task: torch.Tensor, sketch_step: torch.Tensor | None, per_task: bool, n_steps: int
+) -> torch.Tensor:
+    """Index of each sample's own value function, ``(N,)`` long: its task (or 0 for a critic
+    shared by all tasks), then its sketch position when there are ``n_steps > 1`` copies
+    (positions at or past ``n_steps`` share the last one)."""
+    t = task.reshape(-1).long()
+    g = t if per_task else torch.zeros_like(t)
+    if n_steps > 1:
+        if sketch_step is None:
+            raise ValueError(f"a critic with n_steps={n_steps} needs the sketch_step")
+        g = g * n_steps + sketch_step.reshape(-1).long().clamp_max(n_steps - 1)
+    return g
 
 
 class TaskCritic(nn.Module):
@@ -80,12 +95,7 @@ class TaskCritic(nn.Module):
     ) -> torch.Tensor:
         batch = observation.shape[:-1]
         x = observation if observation.ndim == 2 else observation.reshape(-1, observation.shape[-1])
-        # the row of each sample's own function: its task (or 0), then its sketch position
-        g = task.reshape(-1).long() if self.per_task else x.new_zeros(x.shape[0], dtype=torch.long)
-        if self.n_steps > 1:
-            if sketch_step is None:
-                raise ValueError(f"a critic with n_steps={self.n_steps} needs the sketch_step")
-            g = g * self.n_steps + sketch_step.reshape(-1).long().clamp_max(self.n_steps - 1)
+        g = value_group(task, sketch_step, self.per_task, self.n_steps)
         if not self.reads_state:
             return self.bias[g].reshape(*batch, 1)
         if self.sparse and x.shape[0]:
