@@ -71,22 +71,28 @@ def rollout_rate(env, seconds: float, length: int = 20) -> float:
             return steps * B / elapsed
 
 
-def scalar_craft_rate(seconds: float) -> float:
-    from scalar_craft import ScalarCraft
-
+def scalar_rate(generate, seconds: float) -> float:
+    """Steps per second of a scalar reference world with random actions; ``generate(rng)``
+    draws a fresh episode (a random task, then its board)."""
     rng = random.Random(0)
-    goals = [t.goal for t in CraftEnv(batch_size=[1]).rules.tasks]
-    env = ScalarCraft.generate(rng.choice(goals), rng)
+    env = generate(rng)
     steps, start = 0, time.perf_counter()
     while True:
         for _ in range(200):
             _, _, terminated, truncated = env.step(rng.randrange(5))
             if terminated or truncated:
-                env = ScalarCraft.generate(rng.choice(goals), rng)
+                env = generate(rng)
         steps += 200
         elapsed = time.perf_counter() - start
         if elapsed > seconds:
             return steps / elapsed
+
+
+def scalar_craft_rate(seconds: float) -> float:
+    from scalar_craft import ScalarCraft
+
+    goals = [t.goal for t in CraftEnv(batch_size=[1]).rules.tasks]
+    return scalar_rate(lambda rng: ScalarCraft.generate(rng.choice(goals), rng), seconds)
 
 
 def batch_table(make, ref: float, args) -> float | None:
@@ -108,20 +114,30 @@ def batch_table(make, ref: float, args) -> float | None:
     return headline
 
 
-def craft_main(args) -> None:
+def grid_world_table(args, name: str, make, scalar_rate_fn) -> tuple[float, float | None]:
+    """The scalar reference's rate and the batch table of a grid world; returns the reference
+    rate and batch 4096's world-loop rate."""
     if args.batches is None:
         args.batches = [1, 64, 1024, 4096, 16384]
-    ref = scalar_craft_rate(args.seconds)
-    print(f"scalar reference (tests/scalar_craft.py, 1 env, 1 core): {ref:,.0f} steps/s")
-    headline = batch_table(make_craft, ref, args)
-    if 4096 in args.batches:
+    ref = scalar_rate_fn(args.seconds)
+    print(f"scalar reference (tests/scalar_{name}.py, 1 env, 1 core): {ref:,.0f} steps/s")
+    return ref, batch_table(make, ref, args)
+
+
+def headline_line(name: str, headline: float, ref: float) -> str:
+    return (
+        f"{name}: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
+    )
+
+
+def craft_main(args) -> None:
+    ref, headline = grid_world_table(args, "craft", make_craft, scalar_craft_rate)
+    if headline is not None:
         u8 = loop_rate(make_craft(4096, False, torch.uint8), args.seconds)
         print(
             f"batch 4096 with obs_dtype=uint8 (same values, a quarter of the bytes): {u8:,.0f} steps/s"
         )
-        print(
-            f"craft: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
-        )
+        print(headline_line("craft", headline, ref))
 
 
 def make_maze(batch: int, sketch: bool):
@@ -135,31 +151,14 @@ def scalar_maze_rate(seconds: float) -> float:
     from scalar_maze import ScalarMaze
     from torchrl_sketch.envs import load_maze_rules
 
-    rng = random.Random(0)
     routes = [t.route for t in load_maze_rules().tasks]
-    env = ScalarMaze.generate(rng.choice(routes), rng)
-    steps, start = 0, time.perf_counter()
-    while True:
-        for _ in range(200):
-            _, _, terminated, truncated = env.step(rng.randrange(5))
-            if terminated or truncated:
-                env = ScalarMaze.generate(rng.choice(routes), rng)
-        steps += 200
-        elapsed = time.perf_counter() - start
-        if elapsed > seconds:
-            return steps / elapsed
+    return scalar_rate(lambda rng: ScalarMaze.generate(rng.choice(routes), rng), seconds)
 
 
 def maze_main(args) -> None:
-    if args.batches is None:
-        args.batches = [1, 64, 1024, 4096, 16384]
-    ref = scalar_maze_rate(args.seconds)
-    print(f"scalar reference (tests/scalar_maze.py, 1 env, 1 core): {ref:,.0f} steps/s")
-    headline = batch_table(make_maze, ref, args)
+    ref, headline = grid_world_table(args, "maze", make_maze, scalar_maze_rate)
     if headline is not None:
-        print(
-            f"maze: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
-        )
+        print(headline_line("maze", headline, ref))
 
 
 def cliff_loop_rate(env, seconds: float, stop_prob: float = 0.0) -> tuple[float, float]:
