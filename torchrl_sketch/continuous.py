@@ -63,6 +63,7 @@ __all__ = [
     "TaskMLPCritic",
     "ContinuousSketchLoss",
     "make_continuous_agent",
+    "make_mlp_critic",
 ]
 
 _ACTIVATIONS = {"tanh": torch.tanh, "relu": torch.relu}
@@ -531,6 +532,24 @@ class TaskMLPCritic(nn.Module):
         return out.reshape(*batch, 1)
 
 
+def make_mlp_critic(
+    in_dim: int,
+    n_tasks: int,
+    hidden: int | Sequence[int],
+    variant: str = "task+state",
+    norm: RunningNorm | None = None,
+    n_steps: int = 1,
+    sparse: bool = False,
+) -> TensorDictModule:
+    """:class:`TaskMLPCritic` as a TensorDictModule reading ``observation``, ``task`` (and
+    ``sketch_step`` when ``n_steps > 1``) and writing ``state_value``."""
+    return TensorDictModule(
+        TaskMLPCritic(in_dim, n_tasks, hidden, variant, norm, n_steps, sparse=sparse),
+        in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
+        out_keys=["state_value"],
+    )
+
+
 class ContinuousSketchLoss(SketchActorCriticLoss):
     """:class:`~torchrl_sketch.loss.SketchActorCriticLoss` over the joint ``(action, stop)``.
 
@@ -606,12 +625,8 @@ def make_continuous_agent(
     critic_hidden = _cfg(cfg, "agent.critic_hidden")
     n_steps = critic_steps(cfg, env)
     if critic_hidden:
-        critic = TensorDictModule(
-            TaskMLPCritic(
-                obs_dim, len(env.task_names), critic_hidden, variant, policy.norm, n_steps
-            ),
-            in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
-            out_keys=["state_value"],
+        critic = make_mlp_critic(
+            obs_dim, len(env.task_names), critic_hidden, variant, policy.norm, n_steps
         )
     else:
         critic = make_critic(variant, obs_dim, len(env.task_names), n_steps=n_steps)

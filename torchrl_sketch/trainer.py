@@ -20,7 +20,6 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -29,8 +28,8 @@ from torchrl_sketch.config import cfg_get as _get
 from torchrl_sketch.continuous import (
     ContinuousSketchLoss,
     RunningNorm,
-    TaskMLPCritic,
     make_continuous_agent,
+    make_mlp_critic,
 )
 from torchrl_sketch.critic import critic_steps, make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
@@ -208,24 +207,21 @@ class Trainer:
                 first_layer=_first_layer(_get(cfg, "agent.first_layer", "auto"), obs_dim),
             )
             self.actor = make_actor(self.policy)
+            variant, n_steps = _get(cfg, "agent.critic", "task+state"), critic_steps(cfg, env)
             critic_hidden = _get(cfg, "agent.critic_hidden")
             if critic_hidden:  # beyond the paper: an MLP critic (as the cliff world's)
-                n_steps = critic_steps(cfg, env)
-                self.critic = TensorDictModule(
-                    TaskMLPCritic(obs_dim, len(env.task_names), critic_hidden,
-                                  _get(cfg, "agent.critic", "task+state"),
-                                  RunningNorm(obs_dim, enabled=False), n_steps,
-                                  sparse=self.policy.stack.first_layer == "sparse"),
-                    in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
-                    out_keys=["state_value"],
+                self.critic = make_mlp_critic(
+                    obs_dim, len(env.task_names), critic_hidden, variant,
+                    RunningNorm(obs_dim, enabled=False), n_steps,
+                    sparse=self.policy.stack.first_layer == "sparse",
                 )  # fmt: skip
             else:  # the paper's linear critic
                 self.critic = make_critic(
-                    _get(cfg, "agent.critic", "task+state"),
+                    variant,
                     obs_dim,
                     len(env.task_names),
                     sparse=_sparse_critic(_get(cfg, "agent.sparse_critic", "auto"), self.policy),
-                    n_steps=critic_steps(cfg, env),
+                    n_steps=n_steps,
                 )
         self.loss = (ContinuousSketchLoss if continuous else SketchActorCriticLoss)(
             self.actor,
