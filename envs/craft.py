@@ -34,6 +34,7 @@ import yaml
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import TensorSpec, Unbounded
 
+from . import craft_kernels
 from .base import TaskWorld
 
 __all__ = ["CraftEnv", "CraftRules", "CraftTask", "load_craft_rules", "parse_craft_map"]
@@ -383,6 +384,10 @@ class CraftEnv(TaskWorld):
         obs_dtype: dtype of ``"observation"``: ``torch.float32`` (default, SPEC §3) or a
             narrower one (``torch.uint8``, ``torch.bfloat16``) that holds the same values in a
             quarter or half of the memory traffic, for throughput-bound collection.
+        backend: ``"auto"`` (default: the compiled kernels of :mod:`.craft_kernels` on the CPU
+            where numba is installed and ``obs_dtype`` is float32, float64 or uint8, else the
+            tensor code), ``"torch"`` (tensor code, any device) or ``"numba"`` (the kernels, or
+            an error saying why they cannot run). Both give the same results bit for bit.
 
     Reset input (optional): ``"_reset"`` (partial reset, only those rows change), ``"task"``
     (long ``(n,)``, the task of each resetting row), ``("layout", "grid")`` (long ``(n, 10, 10)``,
@@ -408,6 +413,7 @@ class CraftEnv(TaskWorld):
         max_steps: int = 100,
         seed: int | None = None,
         obs_dtype: torch.dtype = torch.float32,
+        backend: str = "auto",
     ) -> None:
         if obs_dtype not in (
             torch.float32,
@@ -420,6 +426,7 @@ class CraftEnv(TaskWorld):
                 f"obs_dtype={obs_dtype} unsupported; expected float32, float64, float16, bfloat16 or uint8"
             )
         self.obs_dtype = obs_dtype
+        backend = self._pick_backend(backend, torch.device("cpu" if device is None else device))
         self.rules = rules if isinstance(rules, CraftRules) else load_craft_rules(rules)
         r = self.rules
         super().__init__(
@@ -431,12 +438,29 @@ class CraftEnv(TaskWorld):
         self.obs_dim = 2 * 25 * K + K + N_DIRS
         self._inv_at = 50 * K
         self._build_tables()
+        self.backend = backend
         B, dev = self.num_envs, self.device
+        self._all_rows = torch.arange(B, device=dev)
+        self._no_rows = torch.zeros(1, dtype=torch.bool)
         self.grid = self._template.expand(B, CELLS + 1).clone()  # column CELLS: off the grid
         self.pos = torch.zeros(B, dtype=torch.long, device=dev)
         self.dir = torch.zeros(B, dtype=torch.long, device=dev)
         self.inv = torch.zeros(B, K + 1, dtype=torch.float32, device=dev)  # column K: always 0
         self._make_specs()
+
+    def _pick_backend(self, backend: str, device: torch.device) -> str:
+        if backend not in ("auto", "torch", "numba"):
+            raise ValueError(f"backend={backend!r} unknown; expected 'auto', 'torch' or 'numba'")
+        why = None
+        if not craft_kernels.HAVE_NUMBA:
+            why = "numba is not installed"
+        elif device.type != "cpu":
+            why = f"the kernels run on the CPU, the env is on {device}"
+        elif self.obs_dtype not in craft_kernels.OBS_DTYPES:
+            why = f"the kernels write {[str(d) for d in craft_kernels.OBS_DTYPES]}, not {self.obs_dtype}"
+        if backend == "numba" and why:
+            raise ValueError(f"backend='numba' cannot run: {why}; use backend='torch'")
+        return "torch" if backend == "torch" or why else "numba"
 
     # ------------------------------------------------------------------ tables
     def _build_tables(self) -> None:
@@ -549,6 +573,8 @@ class CraftEnv(TaskWorld):
         }
 
     def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        if self.backend == "numba":
+            return {"observation": craft_kernels.observe(self, rows)}
         grid, pos, d, inv = self.grid, self.pos, self.dir, self.inv
         if rows is not None:
             grid, pos, d, inv = grid[rows], pos[rows], d[rows], inv[rows]
@@ -577,6 +603,9 @@ class CraftEnv(TaskWorld):
         return self.inv.gather(1, self._task_goal[self.task][:, None]).squeeze(1) > 0
 
     def _advance(self, action: torch.Tensor, active: torch.Tensor | None) -> None:
+        if self.backend == "numba":
+            craft_kernels.advance(self, action, active)
+            return
         move, use = action < USE, action == USE
         if active is not None:
             move, use = move & active, use & active

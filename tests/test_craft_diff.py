@@ -1,6 +1,7 @@
 """Differential test: the batched CraftEnv against the scalar reference (tests/scalar_craft.py).
 
-Both step the same layouts with the same random actions; observations, rewards and done flags
+Both backends of the batched world (tensor code and compiled kernels) are checked. Both step
+the same layouts with the same random actions; observations, rewards and done flags
 must be equal at every step, through crafting, bridges, axes, auto-resets and partial resets.
 """
 
@@ -69,11 +70,13 @@ def test_kind_order_matches_reference():
     assert list(CraftEnv(batch_size=[1]).rules.kinds) == KINDS
 
 
+@pytest.mark.parametrize("backend", ["torch", "numba"])
 @pytest.mark.parametrize("seed", SEEDS)
-def test_batched_matches_scalar(seed: int):
+def test_batched_matches_scalar(seed: int, backend: str):
     rng = random.Random(seed)
     torch.manual_seed(seed)
-    env = CraftEnv(batch_size=[B], seed=seed, max_steps=40)
+    env = CraftEnv(batch_size=[B], seed=seed, max_steps=40, backend=backend)
+    assert env.backend == backend
     n_kinds = env.n_kinds
     # half the seeds start from the generator, half from dense random layouts
     if seed % 2:

@@ -56,6 +56,7 @@ ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv, "clif
 WORLD_OPTIONS: dict[str, tuple[str, ...]] = {
     "cliff": ("n_threads", "frame_skip", "progress_reward", "goal_bonus", "fall_penalty",
               "fall_height", "ctrl_cost"),
+    "craft": ("backend",),
 }  # fmt: skip
 AGENTS = ("modular",)
 OPTIMIZERS = ("rmsprop", "adam")

@@ -7,3 +7,4 @@ max_steps: 100
 max_subtask_steps: 15
 reward_on: goal        # goal | sketch_end
 obs_dtype: uint8       # storage of the 0/1/count features: uint8 (a quarter of float32's bytes, same values) | float32
+backend: auto          # auto (compiled CPU kernels where numba runs, else tensor code) | torch | numba

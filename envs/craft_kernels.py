@@ -1,0 +1,157 @@
+"""Compiled CPU kernels of the crafting world (numba), bit-for-bit the tensor code's results.
+
+The tensor code of :class:`~torchrl_sketch.envs.CraftEnv` runs on any device; on the CPU its
+cost is that of ~30 small tensor ops a step, each a pass over the batch, and of an observation
+built by scattering ~100 ones per row into a zeroed 1024-wide row. These kernels fuse a step
+into one pass per row: the observation row is zeroed and filled while it sits in L1, and the
+move/craft/grab rules touch only the row's own state. Rows are split in chunks over a small
+thread pool (the kernels release the GIL), one chunk per torch intra-op thread.
+
+Both kernels read the same lookup tables as the tensor code (built in
+``CraftEnv._build_tables``), so the two paths cannot drift apart: ``tests/test_craft_kernels.py``
+steps both side by side and ``tests/test_craft_diff.py`` checks each against the scalar
+reference.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import torch
+
+try:  # numba is a dependency, but the tensor path works without it
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    numba = None
+    HAVE_NUMBA = False
+
+__all__ = ["HAVE_NUMBA", "OBS_DTYPES", "observe", "advance"]
+
+# observation dtypes the kernels write (the others go through the tensor code)
+OBS_DTYPES = (torch.float32, torch.float64, torch.uint8)
+
+# below this many rows a chunk costs more to hand out than it saves
+_MIN_ROWS_PER_CHUNK = 256
+_pool: ThreadPoolExecutor | None = None
+_pool_pid: int | None = None
+
+
+def _chunks(n: int) -> list[tuple[int, int]]:
+    k = max(1, min(torch.get_num_threads(), n // _MIN_ROWS_PER_CHUNK))
+    bounds = [n * i // k for i in range(k + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _run(kernel, n: int, *args) -> None:
+    """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per torch thread."""
+    global _pool, _pool_pid
+    chunks = _chunks(n)
+    if len(chunks) == 1:
+        kernel(0, n, *args)
+        return
+    if _pool is None or _pool_pid != os.getpid() or _pool._max_workers < len(chunks):
+        _pool, _pool_pid = ThreadPoolExecutor(len(chunks), "craft-kernel"), os.getpid()
+    futures = [_pool.submit(kernel, lo, hi, *args) for lo, hi in chunks[1:]]
+    kernel(*chunks[0], *args)  # the calling thread takes the first chunk
+    for f in futures:
+        f.result()
+
+
+if HAVE_NUMBA:
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _observe_rows(
+        lo, hi, obs, rows, grid, pos, dirs, inv, coarse_feat, local_feat, ring_feat, window,
+        key_stride, n_interior, n_kinds, inv_at,
+    ):  # fmt: skip
+        K1 = n_kinds + 1
+        for i in range(lo, hi):
+            r = rows[i]
+            o = obs[i]
+            o[:] = 0
+            a = pos[r]
+            base = a * key_stride
+            # branch-free: an empty cell's entry in either table is the first inventory
+            # feature, which the inventory overwrites below
+            for c in range(n_interior):  # coarse view of the interior cells
+                o[coarse_feat[base + c * K1 + grid[r, c]]] = 1
+            for w in range(window.shape[1]):  # local view: the 5x5 window around the agent
+                c = window[a, w]  # the always-empty dummy cell where off the grid
+                o[local_feat[base + c * K1 + grid[r, c]]] = 1
+            for j in range(ring_feat.shape[1]):  # coarse view of the (fixed) border ring
+                o[ring_feat[a, j]] = 1
+            o[inv_at + n_kinds + dirs[r]] = 1
+            for k in range(n_kinds):
+                o[inv_at + k] = inv[r, k]
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _advance_rows(
+        lo, hi, action, active, has_active, grid, pos, dirs, inv, next_cell, workshop_of,
+        need, delta, tool_of, consumes, grabbable, n_workshops, empty, use_action,
+    ):  # fmt: skip
+        n_slots, K1 = need.shape[1], need.shape[2]
+        for r in range(lo, hi):
+            if has_active and not active[r]:
+                continue
+            a = action[r]
+            d = a if a < use_action else dirs[r]
+            faced = next_cell[pos[r] * 4 + d]
+            kind = grid[r, faced]
+            dirs[r] = d
+            if a < use_action:
+                if kind == empty:
+                    pos[r] = faced
+                continue
+            if a != use_action or kind == empty:
+                continue
+            w = workshop_of[kind]
+            if w < n_workshops:  # recipes in table order, each against what the earlier left
+                for j in range(n_slots):
+                    fire = True
+                    for c in range(K1):
+                        if inv[r, c] < need[w, j, c]:
+                            fire = False
+                            break
+                    if fire:
+                        for c in range(K1):
+                            inv[r, c] += delta[w, j, c]
+            tool = tool_of[kind]
+            clear = inv[r, tool] > 0
+            if clear:
+                inv[r, tool] -= consumes[kind]
+            grab = grabbable[kind]
+            if grab:
+                inv[r, kind] += 1
+            if grab or clear:
+                grid[r, faced] = empty
+
+
+def observe(env, rows: torch.Tensor | None) -> torch.Tensor:
+    """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``."""
+    if rows is None:
+        rows = env._all_rows
+    n = rows.numel()
+    obs = torch.empty(n, env.obs_dim, dtype=env.obs_dtype)
+    if n:
+        _run(
+            _observe_rows, n, obs.numpy(), rows.numpy(), env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
+            env._coarse_feat.numpy(), env._local_feat.numpy(), env._ring_feat.numpy(),
+            env._window.numpy(), env._key_stride, env.n_interior, env.n_kinds, env._inv_at,
+        )  # fmt: skip
+    return obs
+
+
+def advance(env, action: torch.Tensor, active: torch.Tensor | None) -> None:
+    """Applies ``action`` to the state of ``env`` (a CPU ``CraftEnv``) in place."""
+    has_active = active is not None
+    act = (active if has_active else env._no_rows).contiguous()
+    _run(
+        _advance_rows, env.num_envs, action.contiguous().numpy(), act.numpy(), has_active,
+        env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
+        env._next.numpy(), env._workshop_of.numpy(), env._need.numpy(), env._delta.numpy(),
+        env._tool_of.numpy(), env._consumes.numpy(), env._grabbable.numpy(),
+        len(env.rules.workshops), env.EMPTY, 4,
+    )  # fmt: skip
