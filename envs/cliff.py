@@ -47,7 +47,9 @@ coordinate along the path, in tiles (``k + u . d_k`` on the path's ``k``-th tile
 offset above and ``d_k`` the direction of the path at that tile; it is held while the torso is
 off the path); plus ``goal_bonus`` when the torso is over the goal tile (``terminated``); minus
 ``fall_penalty`` when the torso falls below ``fall_height`` (``terminated``); minus
-``ctrl_cost * |a|^2``. Defaults: 0.1 per tile of progress (at most 0.9 over a whole path),
+``ctrl_cost * |a|^2``; plus ``alive_bonus`` per env step. With ``upright_min`` set, an ant whose
+torso tilts past that cosine (0: lying on its side, the usual point of no return) has fallen
+too: it cannot right itself, so its episode ends there instead of idling to the time limit. Defaults: 0.1 per tile of progress (at most 0.9 over a whole path),
 +1 at the goal, -1 for a fall, no control cost. ``truncated`` after ``max_steps``.
 
 The sketch layer for this world is :class:`torchrl_sketch.sketch_continuous.ContinuousSketchEnv`
@@ -398,6 +400,10 @@ class CliffEnv(TaskWorld):
         reset_noise: scale of the initial-state noise (Ant-v5's ``reset_noise_scale``): uniform
             on ``qpos``, Gaussian on ``qvel``.
         obs_dtype: dtype of ``"observation"`` (float32 or float64).
+        upright_min: if set, the ant has also fallen (``terminated``, ``fall_penalty``) when
+            the cosine of its torso's tilt drops below it (0: on its side; -1: never).
+        alive_bonus: reward per env step (each step the ant is simulated; Ant-v5's healthy
+            reward), 0 by default.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -434,11 +440,17 @@ class CliffEnv(TaskWorld):
         ctrl_cost: float = 0.0,
         reset_noise: float = 0.1,
         obs_dtype: torch.dtype = torch.float32,
+        upright_min: float | None = None,
+        alive_bonus: float = 0.0,
     ) -> None:
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
         if frame_skip < 1:
             raise ValueError(f"frame_skip={frame_skip} must be a positive number of physics steps")
+        if upright_min is not None and not -1.0 <= float(upright_min) < 1.0:
+            raise ValueError(
+                f"upright_min={upright_min} must be the cosine of a tilt, in [-1, 1), or None"
+            )
         n_threads = default_threads() if n_threads is None else int(n_threads)
         if n_threads < 1:
             raise ValueError(f"n_threads={n_threads} must be at least 1")
@@ -452,6 +464,8 @@ class CliffEnv(TaskWorld):
         self.progress_reward, self.goal_bonus = float(progress_reward), float(goal_bonus)
         self.fall_penalty, self.fall_height = float(fall_penalty), float(fall_height)
         self.ctrl_cost, self.reset_noise = float(ctrl_cost), float(reset_noise)
+        self.upright_min = None if upright_min is None else float(upright_min)
+        self.alive_bonus = float(alive_bonus)
         self.tile_size = r.tile_size
         B, T, L = self.num_envs, r.max_tiles, r.max_sketch_len
         # the task table: one unit step per sketch position (0 past the sketch), sketch lengths
@@ -676,16 +690,22 @@ class CliffEnv(TaskWorld):
         reward = self.progress_reward * self._update_progress(rows_t)
         if self.ctrl_cost:
             reward = reward - self.ctrl_cost * (a**2).sum(-1)
-        self.step_reward[rows_t] = reward.float()
+        self.step_reward[rows_t] = (reward + self.alive_bonus).float()
 
     def _goal(self) -> torch.Tensor:
         """Torso over the goal tile (the last tile of the path)."""
         return (self.tile_index == self.n_tiles - 1).to(self.device)
 
     def _failed(self) -> torch.Tensor:
-        """The ant has fallen off the path (torso below ``fall_height``)."""
-        z = torch.from_numpy(self._state[:, self._qpos_at + 2])
-        return (z < self.fall_height).to(self.device)
+        """The ant has fallen off the path (torso below ``fall_height``) or, with
+        ``upright_min``, tipped over (the cosine of the torso's tilt below it)."""
+        q = torch.from_numpy(self._state[:, self._qpos_at : self._qpos_at + 7])
+        failed = q[:, 2] < self.fall_height
+        if self.upright_min is not None:
+            # z component of the torso's up axis, from its quaternion (w, x, y, z)
+            up = 1.0 - 2.0 * (q[:, 4] ** 2 + q[:, 5] ** 2)
+            failed |= up < self.upright_min
+        return failed.to(self.device)
 
     def _reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         """Reward of the last step: progress (and control cost), goal bonus, fall penalty."""

@@ -236,6 +236,28 @@ def test_falling_terminates_with_the_penalty():
     assert world.physics_state()["qpos"][0, 2].item() < world.fall_height
 
 
+def test_tipping_over_counts_as_a_fall_when_asked_and_the_alive_bonus_is_paid():
+    for upright_min, fails in ((None, False), (0.0, True), (-1.0, False)):
+        world = CliffEnv(batch_size=[2], seed=0, upright_min=upright_min, alive_bonus=0.25)
+        env = ContinuousSketchEnv(world)
+        td = env.reset()
+        q = world.physics_state()["qpos"]
+        q[0, 2] = 0.6
+        q[0, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])  # upside down (180 degrees about x)
+        world.set_physics_state(q[:1], rows=[0])
+        assert bool(world._failed()[0]) == fails
+        assert not bool(world._failed()[1])
+        before = world.progress[1].item()
+        out, td = step(env, td, stop=0)
+        nxt = out["next"]
+        assert bool(nxt["terminated"][0]) == fails
+        assert not nxt["terminated"][1]  # the upright ant: progress plus the bonus
+        progress = world.progress_reward * (world.progress[1].item() - before)
+        assert nxt["reward"][1].item() == pytest.approx(progress + 0.25, abs=1e-5)
+    with pytest.raises(ValueError, match=r"upright_min=2"):
+        CliffEnv(batch_size=[1], upright_min=2)
+
+
 def test_reaching_the_goal_tile_terminates_with_the_bonus():
     world = CliffEnv(batch_size=[2], seed=0)
     env = ContinuousSketchEnv(world)
