@@ -14,12 +14,18 @@ The last line reads ``craft: <N> steps/s at batch 4096, <R>x the scalar referenc
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import sys
 import time
 from pathlib import Path
 
-import torch
+# torch's OpenMP workers spin for a while after each parallel op; the crafting world's kernels
+# run their second chunk on a thread of their own, which the spinning worker would slow down
+# (2 cores). Must be set before torch loads its OpenMP runtime; an explicit setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import torch  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -273,7 +279,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     tuned = tune_malloc()
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, malloc tuned: {tuned}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, malloc tuned: {tuned}, "
+        f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}"
+    )
     runner = globals().get(f"{args.env}_main")
     if runner is None:
         raise SystemExit(f"--env {args.env!r}: this world's benchmark is not written yet")

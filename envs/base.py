@@ -76,10 +76,31 @@ class RowResetMixin:
     ``TransformedEnv`` makes, gets the ordinary full-batch output.
 
     Subclasses call :meth:`_reset_output` at the end of their ``_reset``.
+
+    A subclass may also hand over *spares* (:meth:`_keep_spares`): for an output tensor of its
+    last step, a second tensor with the same values that nothing else holds. The merge then
+    writes the reset rows into the spare in place instead of copying the whole tensor; a spare
+    is used only for the very tensor it was made for, unmodified since (its version counter),
+    and only in the reset that follows that step. Where three spares in a row go unused (a
+    ``TransformedEnv`` merges resets itself, for instance), no more are made.
     """
 
     _rows_only_reset = False
     _pending_rows: torch.Tensor | None = None
+    _spares: dict | None = None
+    _spare_misses = 0
+
+    def _begin_step(self) -> bool:
+        """Called at the start of each step: drops an unused spare; returns whether making
+        spares still pays."""
+        if self._spares is not None:
+            self._spare_misses += 1
+            self._spares = None
+        return self._spare_misses < 3
+
+    def _keep_spares(self, outputs: dict[str, torch.Tensor], spares: dict[str, torch.Tensor]):
+        """Registers ``spares[key]`` as a private copy of ``outputs[key]`` for the next merge."""
+        self._spares = {k: (outputs[k], outputs[k]._version, v) for k, v in spares.items()}
 
     def reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         self._rows_only_reset = tensordict is not None
@@ -112,8 +133,18 @@ class RowResetMixin:
             self._rows_only_reset = False
             return super()._reset_proc_data(tensordict, self._reset_output(rows))
         tensordict.pop("_reset", None)
+        spares, self._spares = self._spares or {}, None
+        used = False
         for key in keys:
-            tensordict.set(key, tensordict.get(key).index_copy(0, rows, tensordict_reset.get(key)))
+            cur, new = tensordict.get(key), tensordict_reset.get(key)
+            spare = spares.get(key)
+            if spare is not None and spare[0] is cur and spare[1] == cur._version:
+                tensordict.set(key, spare[2].index_copy_(0, rows, new))
+                used = True
+            else:
+                tensordict.set(key, cur.index_copy(0, rows, new))
+        if spares:
+            self._spare_misses = 0 if used else self._spare_misses + 1
         return tensordict
 
 
@@ -130,6 +161,7 @@ class TaskWorld(RowResetMixin, EnvBase):
     """
 
     batch_locked = True
+    _spares_useful = False  # worlds with _world_observe_with_spares set it where it pays
 
     def __init__(
         self,
@@ -223,6 +255,13 @@ class TaskWorld(RowResetMixin, EnvBase):
         task = self.task if rows is None else self.task[rows]
         return {**self._world_observe(rows), "task": task.clone()}
 
+    def _world_observe_with_spares(
+        self,
+    ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]] | None:
+        """Optional hook: the full observation and, for some of its keys, a second copy made
+        in the same pass (cheaper than copying later); ``None`` where the world has none."""
+        return None
+
     # ------------------------------------------------------------------ helpers for subclasses
     def check_actions(self, action: torch.Tensor, n: int) -> torch.Tensor:
         """Returns ``action`` as long ``(B,)``, raising on values outside ``0..n-1``."""
@@ -287,13 +326,23 @@ class TaskWorld(RowResetMixin, EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self.check_actions(tensordict.get("action"), self.n_actions)
+        want_spares = self._begin_step() and self._spares_useful
         self._advance(action, None)
         self.steps += 1
         terminated = self._goal().unsqueeze(-1)
         truncated = (self.steps >= self.max_steps).unsqueeze(-1) & ~terminated
+        obs = None
+        if want_spares and bool((terminated | truncated).any()):
+            # rows will be reset: the merge can take a spare instead of copying the batch
+            pair = self._world_observe_with_spares()
+            if pair is not None:
+                obs = {**pair[0], "task": self.task.clone()}
+                self._keep_spares(obs, pair[1])
+        if obs is None:
+            obs = self._observe()
         return TensorDict(
             {
-                **self._observe(),
+                **obs,
                 "reward": terminated.float(),
                 "done": terminated | truncated,
                 "terminated": terminated,

@@ -439,6 +439,8 @@ class CraftEnv(TaskWorld):
         self._inv_at = 50 * K
         self._build_tables()
         self.backend = backend
+        # a full-batch spare of the observation pays where resets come every step or so
+        self._spares_useful = backend == "numba"
         B, dev = self.num_envs, self.device
         self._all_rows = torch.arange(B, device=dev)
         self._no_rows = torch.zeros(1, dtype=torch.bool)
@@ -547,6 +549,10 @@ class CraftEnv(TaskWorld):
         coarse = torch.where(
             present, 25 * K + (((dx + 12) // 5) * 5 + (dy + 12) // 5) * K + g, self._inv_at
         )
+        # the compiled kernels use the same geometry from a smaller table: the coarse block
+        # (0..24) of each (agent cell, cell); the local feature is (window slot) * K + kind
+        blk = ((dx + 12) // 5) * 5 + (dy + 12) // 5
+        self._coarse_block = blk[:, :CELLS, 0].to(torch.int8).contiguous().to(dev)
         self._local_feat = local.flatten().to(torch.int16).to(dev)  # small tables stay in cache
         self._coarse_feat = coarse.flatten().to(torch.int16).to(dev)
         self._key_stride = (CELLS + 1) * (K + 1)
@@ -598,6 +604,12 @@ class CraftEnv(TaskWorld):
         obs.view(-1).index_fill_(0, flat.view(-1), 1)
         obs[:, self._inv_at : self._inv_at + K] = inv[:, :K]
         return {"observation": obs}
+
+    def _world_observe_with_spares(self):
+        if self.backend != "numba":
+            return None
+        obs, spare = craft_kernels.observe(self, None, spare=True)
+        return {"observation": obs}, {"observation": spare}
 
     def _goal(self) -> torch.Tensor:
         return self.inv.gather(1, self._task_goal[self.task][:, None]).squeeze(1) > 0

@@ -64,28 +64,32 @@ if HAVE_NUMBA:
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _observe_rows(
-        lo, hi, obs, rows, grid, pos, dirs, inv, coarse_feat, local_feat, ring_feat, window,
-        key_stride, n_interior, n_kinds, inv_at,
+        lo, hi, obs, spare, has_spare, rows, grid, pos, dirs, inv, coarse_block, ring_feat,
+        window, n_interior, n_kinds, inv_at,
     ):  # fmt: skip
-        K1 = n_kinds + 1
+        K = n_kinds
+        coarse_at = 25 * K
         for i in range(lo, hi):
             r = rows[i]
             o = obs[i]
             o[:] = 0
             a = pos[r]
-            base = a * key_stride
-            # branch-free: an empty cell's entry in either table is the first inventory
-            # feature, which the inventory overwrites below
-            for c in range(n_interior):  # coarse view of the interior cells
-                o[coarse_feat[base + c * K1 + grid[r, c]]] = 1
+            # branch-free: an empty cell (kind K) writes the first inventory feature instead,
+            # which the inventory overwrites below
+            for c in range(n_interior):  # coarse view: the 5x5 block of each interior cell
+                g = grid[r, c]
+                f = coarse_at + coarse_block[a, c] * K + g
+                o[f if g < K else inv_at] = 1
             for w in range(window.shape[1]):  # local view: the 5x5 window around the agent
-                c = window[a, w]  # the always-empty dummy cell where off the grid
-                o[local_feat[base + c * K1 + grid[r, c]]] = 1
+                g = grid[r, window[a, w]]  # the always-empty dummy cell where off the grid
+                o[w * K + g if g < K else inv_at] = 1
             for j in range(ring_feat.shape[1]):  # coarse view of the (fixed) border ring
                 o[ring_feat[a, j]] = 1
-            o[inv_at + n_kinds + dirs[r]] = 1
-            for k in range(n_kinds):
+            o[inv_at + K + dirs[r]] = 1
+            for k in range(K):
                 o[inv_at + k] = inv[r, k]
+            if has_spare:  # the row is still in L1: a second copy costs its write only
+                spare[i, :] = o
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _advance_rows(
@@ -129,19 +133,21 @@ if HAVE_NUMBA:
                 grid[r, faced] = empty
 
 
-def observe(env, rows: torch.Tensor | None) -> torch.Tensor:
-    """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``."""
+def observe(env, rows: torch.Tensor | None, spare: bool = False):
+    """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``;
+    with ``spare``, also a second tensor with the same values, written in the same pass."""
     if rows is None:
         rows = env._all_rows
     n = rows.numel()
     obs = torch.empty(n, env.obs_dim, dtype=env.obs_dtype)
+    copy = torch.empty(n if spare else 1, env.obs_dim, dtype=env.obs_dtype)
     if n:
         _run(
-            _observe_rows, n, obs.numpy(), rows.numpy(), env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
-            env._coarse_feat.numpy(), env._local_feat.numpy(), env._ring_feat.numpy(),
-            env._window.numpy(), env._key_stride, env.n_interior, env.n_kinds, env._inv_at,
+            _observe_rows, n, obs.numpy(), copy.numpy(), spare, rows.numpy(), env.grid.numpy(),
+            env.pos.numpy(), env.dir.numpy(), env.inv.numpy(), env._coarse_block.numpy(),
+            env._ring_feat.numpy(), env._window.numpy(), env.n_interior, env.n_kinds, env._inv_at,
         )  # fmt: skip
-    return obs
+    return (obs, copy) if spare else obs
 
 
 def advance(env, action: torch.Tensor, active: torch.Tensor | None) -> None:

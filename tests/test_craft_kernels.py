@@ -145,3 +145,70 @@ def test_runtime_state_restores_under_kernels():
     first = run(td.clone())
     td2 = env.reset(restore=state)
     assert torch.equal(run(td2), first)
+
+
+def _desynced(env, B: int):
+    """Steps twice, then resets every other row: later time limits hit half the rows."""
+    td = env.reset()
+    for _ in range(2):
+        td["action"] = torch.zeros(B, dtype=torch.long)
+        td = env.step_mdp(env.step(td))
+    mask = torch.zeros(B, 1, dtype=torch.bool)
+    mask[::2] = True
+    td["_reset"] = mask
+    return env.reset(td)
+
+
+@pytest.mark.parametrize("sketch", [False, True])
+def test_partial_resets_take_the_spare_instead_of_a_copy(sketch: bool):
+    B = 64
+    world = CraftEnv(batch_size=[B], seed=0, max_steps=5, backend="numba")
+    env = SketchEnv(world, max_steps=5) if sketch else world
+    ref_world = CraftEnv(batch_size=[B], seed=0, max_steps=5, backend="torch")
+    ref = SketchEnv(ref_world, max_steps=5) if sketch else ref_world
+    td, td_ref = _desynced(env, B), _desynced(ref, B)
+    made = used = 0
+    for _ in range(12):
+        td["action"] = td_ref["action"] = torch.zeros(B, dtype=torch.long)
+        out, out_ref = env.step(td), ref.step(td_ref)
+        spares = env._spares
+        td, td_ref = env.maybe_reset(env.step_mdp(out)), ref.maybe_reset(ref.step_mdp(out_ref))
+        assert (td == td_ref).all() and (out == out_ref).all()
+        if spares is not None:
+            made += 1
+            used += td["observation"] is spares["observation"][2]
+            # the step's own output is untouched by the merge
+            assert out["next", "observation"] is spares["observation"][0]
+    assert made >= 3 and used == made
+
+
+def test_a_modified_output_is_merged_by_copy():
+    B = 64
+    env = CraftEnv(batch_size=[B], seed=0, max_steps=5, backend="numba")
+    td = _desynced(env, B)
+    for _ in range(3):
+        td["action"] = torch.zeros(B, dtype=torch.long)
+        td = env.step_mdp(env.step(td))
+    td["action"] = torch.zeros(B, dtype=torch.long)
+    out = env.step(td)
+    assert env._spares is not None
+    nxt = env.step_mdp(out)
+    nxt["observation"].mul_(3)  # in place: the spare no longer holds these values
+    done = nxt["done"].squeeze(-1)
+    assert 0 < int(done.sum()) < B
+    root = env.maybe_reset(nxt)
+    assert torch.equal(root["observation"][~done], out["next", "observation"][~done])
+    assert root["observation"][~done].max() == 3
+
+
+def test_no_spares_are_made_where_none_is_taken():
+    from torchrl.envs import StepCounter, TransformedEnv
+
+    B = 64
+    base = CraftEnv(batch_size=[B], seed=0, max_steps=3, backend="numba")
+    env = TransformedEnv(base, StepCounter())  # merges resets itself: spares go unused
+    td = env.reset()
+    for _ in range(20):
+        td["action"] = torch.randint(0, 5, (B,))
+        _, td = env.step_and_maybe_reset(td)
+    assert base._spare_misses >= 3 and base._begin_step() is False

@@ -191,14 +191,16 @@ class SketchEnv(RowResetMixin, EnvBase):
         )
 
     # ------------------------------------------------------------------ EnvBase
-    def _observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def _observe(
+        self, rows: torch.Tensor | None = None, world_obs: dict[str, torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
         task, step, sub = self.task, self.sketch_step, self.subtask_steps
         if rows is not None:
             task, step, sub = task[rows], step[rows], sub[rows]
         sketch = self.sketch_table[task]
         pointer = torch.minimum(step, self.sketch_len[task] - 1)
         return {
-            **self.world._world_observe(rows),
+            **(self.world._world_observe(rows) if world_obs is None else world_obs),
             "task": task.clone(),
             "sketch": sketch,
             "sketch_step": step.clone(),
@@ -255,6 +257,7 @@ class SketchEnv(RowResetMixin, EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self.world.check_actions(tensordict.get("action"), self.n_actions)
+        want_spares = self._begin_step() and self.world._spares_useful
         stop = (action == self.stop_action) | (self.subtask_steps >= self.max_subtask_steps)
         self.world._advance(action, ~stop)
         self.steps += 1
@@ -269,9 +272,18 @@ class SketchEnv(RowResetMixin, EnvBase):
             reward = ended & goal
             terminated = ended
         truncated = (self.steps >= self.max_steps) & ~terminated
+        obs = None
+        if want_spares and bool((terminated | truncated).any()):
+            # rows will be reset: the merge can take the world's spares instead of copying
+            pair = self.world._world_observe_with_spares()
+            if pair is not None:
+                obs = self._observe(world_obs=pair[0])
+                self._keep_spares(obs, pair[1])
+        if obs is None:
+            obs = self._observe()
         return TensorDict(
             {
-                **self._observe(),
+                **obs,
                 "reward": reward.float().unsqueeze(-1),
                 "done": (terminated | truncated).unsqueeze(-1),
                 "terminated": terminated.unsqueeze(-1),
