@@ -20,12 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-# torch's OpenMP workers spin for a while after each parallel op; the crafting world's kernels
-# run their second chunk on a thread of their own, which the spinning worker would slow down
-# (2 cores). Must be set before torch loads its OpenMP runtime; an explicit setting wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-import torch  # noqa: E402
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
