@@ -22,6 +22,12 @@ env:
   # episode and forfeits the progress and the goal bonus still to come.
   progress_reward: 5.0      # per tile of progress
   fall_penalty: 0.0
+  # An ant tipped on its side or back does not get up again: ending its episode there
+  # (as a fall) instead of idling to the time limit gave 0.33 on the single-segment paths
+  # after 1.62M env steps / 37.9k episodes (20 min, 1 thread), against 0.25 after 1.87M /
+  # 20.4k episodes without it. An alive bonus (0.05 per step, goal bonus 10) on top made the
+  # ant idle instead: 0.17 after 1.09M steps.
+  upright_min: 0.0
 agent:
   hidden: [64, 64]          # subpolicy MLP (tanh)
   activation: tanh
