@@ -68,6 +68,55 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     plt.close(fig)
 
 
+def outcomes(env, actor, episodes: int) -> dict[str, dict[str, float]]:
+    """How the episodes of ``actor`` end, per path: the fractions that reach the goal, fall
+    (or tip over), stop the sketch early and time out, and the mean share of the path walked.
+
+    One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`), ``episodes``
+    in all, tasks drawn uniformly; the world's state is read before the auto-reset.
+    """
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    world, names = env.world, env.task_names
+    n = len(names)
+    kinds = ("goal", "fell", "stopped", "timed out")
+    tally = torch.zeros(n, len(kinds))
+    walked = torch.zeros(n)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        while tally.sum() < episodes:
+            td = env.reset()
+            pending = torch.ones(env.batch_size[0], dtype=torch.bool)
+            while pending.any():
+                data = env.step(actor(td))
+                nxt = data["next"]
+                done = nxt["done"].reshape(-1) & pending
+                if done.any():
+                    won = nxt["success"].reshape(-1)
+                    fell = world._failed().reshape(-1) & ~won
+                    timeout = nxt["truncated"].reshape(-1) & ~won & ~fell
+                    kind = torch.where(won, 0, torch.where(fell, 1, torch.where(timeout, 3, 2)))
+                    task = data["task"].reshape(-1)
+                    share = world.progress.float() / (world.n_tiles - 1).clamp_min(1).float()
+                    tally.index_put_((task[done], kind[done]), torch.ones(int(done.sum())), True)
+                    walked.index_add_(0, task[done], share.clamp(0, 1)[done])
+                    pending &= ~done
+                td = env.maybe_reset(env.step_mdp(data))
+    count = tally.sum(1).clamp_min(1)
+    return {
+        name: {**{k: float(tally[i, j] / count[i]) for j, k in enumerate(kinds)},
+               "path walked": float(walked[i] / count[i]), "episodes": int(tally[i].sum())}
+        for i, name in enumerate(names)
+    }  # fmt: skip
+
+
+def print_outcomes(table: dict[str, dict[str, float]]) -> None:
+    cols = ("goal", "fell", "stopped", "timed out", "path walked")
+    print(f"{'path':<10}" + "".join(f"{c:>12}" for c in cols))
+    for name, row in table.items():
+        print(f"{name:<10}" + "".join(f"{row[c]:>12.3f}" for c in cols))
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
@@ -115,9 +164,12 @@ def main(argv: list[str] | None = None) -> dict:
     mean = sum(per_task) / len(per_task)
     trainer.history.append({"frames": trainer.frames, "episodes": trainer.episodes,
                             "completion": mean, "per_task": dict(zip(names, per_task))})  # fmt: skip
+    ends = outcomes(final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2))
     curve = out / "learning_curve_steps.png"
     plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
     print(format_table(names, per_task))
+    print("how episodes end (fractions) and the share of the path walked:")
+    print_outcomes(ends)
     print("learning curve (env steps: mean completion):")
     for h in trainer.history:
         print(f"  {h['frames']:>10,}: {h['completion']:.3f}")
@@ -129,7 +181,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     result = {"tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
               "episodes": summary["episodes"], "frames": summary["frames"],
-              "minutes": train_minutes, "fps": summary["fps"], "history": trainer.history}  # fmt: skip
+              "minutes": train_minutes, "fps": summary["fps"], "outcomes": ends,
+              "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
     print(
         f"cliff multitask: mean completion {mean:.2f} after {summary['frames']} env steps in "

@@ -306,3 +306,28 @@ def test_short_training_moves_the_ant_along_its_path():
           f"{minutes:.2f} min")  # fmt: skip
     assert before < 1e-3  # the untrained ant wobbles about its start
     assert after > before + 1.5e-3  # ~0.09 m/s more along the path, averaged over fresh ants
+
+
+def test_cliff_benchmark_outcome_table_adds_up():
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from cliff_multitask import outcomes
+
+    threads = torch.get_num_threads()
+    try:
+        cfg = cliff_cfg(env={"max_steps": 30, "max_subtask_steps": 20})
+        t = Trainer(cfg, run_dir=None)
+        env = make_sketch_env(cfg, 4, 1)
+        table = outcomes(env, t.actor, 8)
+        assert set(table) == {"path 0", "path 4"}
+        assert sum(row["episodes"] for row in table.values()) >= 8
+        for row in table.values():
+            if row["episodes"]:
+                total = row["goal"] + row["fell"] + row["stopped"] + row["timed out"]
+                assert total == pytest.approx(1.0)
+                assert 0.0 <= row["path walked"] <= 1.0
+        # 30 steps (1.5 s) are too few to walk a path: the untrained ants mostly time out
+        assert max(row["timed out"] for row in table.values()) > 0
+    finally:
+        torch.set_num_threads(threads)
