@@ -321,6 +321,18 @@ def test_stop_leaves_the_ant_and_the_cap_forces_it():
     assert out["next", "subtask_steps"].tolist() == [2, 0]
 
 
+@pytest.mark.parametrize("quit_is_failure", [False, True])
+def test_quitting_the_sketch_can_be_charged_as_a_failure(quit_is_failure: bool):
+    world = CliffEnv(batch_size=[2], seed=0, fall_penalty=0.7)
+    env = ContinuousSketchEnv(world, quit_is_failure=quit_is_failure)
+    td = env.reset(TensorDict({"task": torch.tensor([0, 0])}, batch_size=[2]))  # 1 symbol
+    td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([1, 0])
+    nxt = env.step(td)["next"]
+    assert nxt["terminated"].tolist() == [[True], [False]] and not nxt["success"][0]
+    assert nxt["reward"][0].item() == pytest.approx(-0.7 if quit_is_failure else 0.0)
+    assert nxt["reward"][1].item() != pytest.approx(-0.7)
+
+
 # ---------------------------------------------------------------------------------- bad input
 def test_bad_actions_and_worlds_are_refused():
     world = CliffEnv(batch_size=[2], seed=0)

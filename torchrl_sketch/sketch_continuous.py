@@ -49,6 +49,9 @@ class ContinuousSketchEnv(SketchEnv):
         reward_on: ``"goal"`` or ``"sketch_end"`` (see :class:`SketchEnv`); a world's shaped
             reward and failure termination apply in both.
         max_sketch_len: ``L_max``, the padded sketch length (default: the longest sketch).
+        quit_is_failure: if true, a sketch ended by STOP short of success is charged as a
+            failure by the world's reward (its fall penalty, say): otherwise, with a fall
+            penalty, quitting early is the safe choice that a learner finds first.
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -75,7 +78,9 @@ class ContinuousSketchEnv(SketchEnv):
         max_subtask_steps: int = 500,
         reward_on: str = "goal",
         max_sketch_len: int | None = None,
+        quit_is_failure: bool = False,
     ) -> None:
+        self.quit_is_failure = bool(quit_is_failure)
         if not isinstance(world, TaskWorld):
             raise TypeError(f"world must be a TaskWorld, got {type(world).__name__}")
         if not world.action_spec.dtype.is_floating_point:
@@ -137,7 +142,8 @@ class ContinuousSketchEnv(SketchEnv):
             pay, terminated = goal, goal | ended | failed
         else:
             pay, terminated = ended & goal, ended | failed
-        reward = world._reward(pay, failed) if hasattr(world, "_reward") else pay.float()
+        charged = failed | (ended & ~pay) if self.quit_is_failure else failed
+        reward = world._reward(pay, charged) if hasattr(world, "_reward") else pay.float()
         self.success = pay.clone()
         truncated = (self.steps >= self.max_steps) & ~terminated
         return TensorDict(

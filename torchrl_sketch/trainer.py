@@ -92,13 +92,16 @@ def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
             raise ValueError(f"unknown task(s) {unknown}; this world's tasks: {list(sketches)}")
         sketches = {t: sketches[t] for t in tasks}
     # a continuous world gets the sketch layer with a separate "stop" entry
-    layer = ContinuousSketchEnv if world.action_spec.dtype.is_floating_point else SketchEnv
+    continuous = world.action_spec.dtype.is_floating_point
+    extra = {"quit_is_failure": bool(_get(cfg, "env.quit_is_failure", False))} if continuous else {}
+    layer = ContinuousSketchEnv if continuous else SketchEnv
     return layer(
         world,
         sketches,
         max_steps=_get(cfg, "env.max_steps", 100),
         max_subtask_steps=_get(cfg, "env.max_subtask_steps", 15),
         reward_on=_get(cfg, "env.reward_on", "goal"),
+        **extra,
     )
 
 
