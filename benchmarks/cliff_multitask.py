@@ -83,6 +83,7 @@ def outcomes(env, actor, episodes: int) -> dict[str, dict[str, float]]:
     kinds = ("goal", "fell", "stopped", "timed out")
     tally = torch.zeros(n, len(kinds))
     walked = torch.zeros(n)
+    env.task_probs = torch.ones(n)  # uniform, whatever an earlier evaluation left there
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         while tally.sum() < episodes:
             td = env.reset()

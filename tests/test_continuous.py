@@ -319,7 +319,9 @@ def test_cliff_benchmark_outcome_table_adds_up():
         cfg = cliff_cfg(env={"max_steps": 30, "max_subtask_steps": 20})
         t = Trainer(cfg, run_dir=None)
         env = make_sketch_env(cfg, 4, 1)
-        table = outcomes(env, t.actor, 8)
+        env.task_probs = torch.tensor([1.0, 0.0])  # as an evaluation may leave it
+        table = outcomes(env, t.actor, 16)
+        assert all(row["episodes"] > 0 for row in table.values())
         assert set(table) == {"path 0", "path 4"}
         assert sum(row["episodes"] for row in table.values()) >= 8
         for row in table.values():
