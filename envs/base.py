@@ -77,7 +77,7 @@ class RowResetMixin:
 
     Subclasses call :meth:`_reset_output` at the end of their ``_reset``.
 
-    A subclass may also hand over *spares* (:meth:`_keep_spares`): for an output tensor of its
+    A subclass may also hand over *spares* (:meth:`_observe_step`): for an output tensor of its
     last step, a second tensor with the same values that nothing else holds. The merge then
     writes the reset rows into the spare in place instead of copying the whole tensor; a spare
     is used only for the very tensor it was made for, unmodified since (its version counter),
@@ -98,9 +98,17 @@ class RowResetMixin:
             self._spares = None
         return self._spare_misses < 3
 
-    def _keep_spares(self, outputs: dict[str, torch.Tensor], spares: dict[str, torch.Tensor]):
-        """Registers ``spares[key]`` as a private copy of ``outputs[key]`` for the next merge."""
-        self._spares = {k: (outputs[k], outputs[k]._version, v) for k, v in spares.items()}
+    def _observe_step(self, world, done: torch.Tensor, want_spares: bool) -> dict:
+        """The step's observation (``self._observe``); where rows are done and ``world`` can
+        make spares, from ``world._world_observe_with_spares`` with the spares kept for the
+        merge that follows."""
+        if want_spares and world._spares_useful and bool(done.any()):
+            pair = world._world_observe_with_spares()
+            if pair is not None:
+                obs = self._observe(world_obs=pair[0])
+                self._spares = {k: (obs[k], obs[k]._version, v) for k, v in pair[1].items()}
+                return obs
+        return self._observe()
 
     def reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         self._rows_only_reset = tensordict is not None
@@ -251,9 +259,12 @@ class TaskWorld(RowResetMixin, EnvBase):
     def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         raise NotImplementedError
 
-    def _observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def _observe(
+        self, rows: torch.Tensor | None = None, world_obs: dict[str, torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
         task = self.task if rows is None else self.task[rows]
-        return {**self._world_observe(rows), "task": task.clone()}
+        world_obs = self._world_observe(rows) if world_obs is None else world_obs
+        return {**world_obs, "task": task.clone()}
 
     def _world_observe_with_spares(
         self,
@@ -326,23 +337,14 @@ class TaskWorld(RowResetMixin, EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self.check_actions(tensordict.get("action"), self.n_actions)
-        want_spares = self._begin_step() and self._spares_useful
+        want_spares = self._begin_step()
         self._advance(action, None)
         self.steps += 1
         terminated = self._goal().unsqueeze(-1)
         truncated = (self.steps >= self.max_steps).unsqueeze(-1) & ~terminated
-        obs = None
-        if want_spares and bool((terminated | truncated).any()):
-            # rows will be reset: the merge can take a spare instead of copying the batch
-            pair = self._world_observe_with_spares()
-            if pair is not None:
-                obs = {**pair[0], "task": self.task.clone()}
-                self._keep_spares(obs, pair[1])
-        if obs is None:
-            obs = self._observe()
         return TensorDict(
             {
-                **obs,
+                **self._observe_step(self, terminated | truncated, want_spares),
                 "reward": terminated.float(),
                 "done": terminated | truncated,
                 "terminated": terminated,

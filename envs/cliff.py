@@ -47,10 +47,11 @@ coordinate along the path, in tiles (``k + u . d_k`` on the path's ``k``-th tile
 offset above and ``d_k`` the direction of the path at that tile; it is held while the torso is
 off the path); plus ``goal_bonus`` when the torso is over the goal tile (``terminated``); minus
 ``fall_penalty`` when the torso falls below ``fall_height`` (``terminated``); minus
-``ctrl_cost * |a|^2``; plus ``alive_bonus`` per env step. With ``upright_min`` set, an ant whose
-torso tilts past that cosine (0: lying on its side, the usual point of no return) has fallen
-too: it cannot right itself, so its episode ends there instead of idling to the time limit. Defaults: 0.1 per tile of progress (at most 0.9 over a whole path),
-+1 at the goal, -1 for a fall, no control cost. ``truncated`` after ``max_steps``.
+``ctrl_cost * |a|^2``; plus ``alive_bonus`` per env step. With ``upright_min`` set, an ant
+whose torso tilts past that cosine (0: lying on its side, the usual point of no return) has
+fallen too: it cannot right itself, so its episode ends there instead of idling to the time
+limit. Defaults: 0.1 per tile of progress (at most 0.9 over a whole path), +1 at the goal, -1
+for a fall, no control cost. ``truncated`` after ``max_steps``.
 
 The sketch layer for this world is :class:`torchrl_sketch.sketch_continuous.ContinuousSketchEnv`
 (the continuous ``"action"`` plus a separate discrete ``"stop"``).

@@ -443,7 +443,7 @@ class CraftEnv(TaskWorld):
         self._spares_useful = backend == "numba"
         B, dev = self.num_envs, self.device
         self._all_rows = torch.arange(B, device=dev)
-        self._no_rows = torch.zeros(1, dtype=torch.bool)
+        self._no_mask = torch.zeros(1, dtype=torch.bool)  # stands for active=None in the kernel
         self.grid = self._template.expand(B, CELLS + 1).clone()  # column CELLS: off the grid
         self.pos = torch.zeros(B, dtype=torch.long, device=dev)
         self.dir = torch.zeros(B, dtype=torch.long, device=dev)
@@ -605,9 +605,7 @@ class CraftEnv(TaskWorld):
         obs[:, self._inv_at : self._inv_at + K] = inv[:, :K]
         return {"observation": obs}
 
-    def _world_observe_with_spares(self):
-        if self.backend != "numba":
-            return None
+    def _world_observe_with_spares(self):  # only asked for where _spares_useful (numba)
         obs, spare = craft_kernels.observe(self, None, spare=True)
         return {"observation": obs}, {"observation": spare}
 

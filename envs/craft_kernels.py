@@ -140,7 +140,7 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
         rows = env._all_rows
     n = rows.numel()
     obs = torch.empty(n, env.obs_dim, dtype=env.obs_dtype)
-    copy = torch.empty(n if spare else 1, env.obs_dim, dtype=env.obs_dtype)
+    copy = torch.empty_like(obs) if spare else obs  # not written without ``spare``
     if n:
         _run(
             _observe_rows, n, obs.numpy(), copy.numpy(), spare, rows.numpy(), env.grid.numpy(),
@@ -153,7 +153,7 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
 def advance(env, action: torch.Tensor, active: torch.Tensor | None) -> None:
     """Applies ``action`` to the state of ``env`` (a CPU ``CraftEnv``) in place."""
     has_active = active is not None
-    act = (active if has_active else env._no_rows).contiguous()
+    act = (active if has_active else env._no_mask).contiguous()
     _run(
         _advance_rows, env.num_envs, action.contiguous().numpy(), act.numpy(), has_active,
         env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),

@@ -257,7 +257,7 @@ class SketchEnv(RowResetMixin, EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = self.world.check_actions(tensordict.get("action"), self.n_actions)
-        want_spares = self._begin_step() and self.world._spares_useful
+        want_spares = self._begin_step()
         stop = (action == self.stop_action) | (self.subtask_steps >= self.max_subtask_steps)
         self.world._advance(action, ~stop)
         self.steps += 1
@@ -272,18 +272,9 @@ class SketchEnv(RowResetMixin, EnvBase):
             reward = ended & goal
             terminated = ended
         truncated = (self.steps >= self.max_steps) & ~terminated
-        obs = None
-        if want_spares and bool((terminated | truncated).any()):
-            # rows will be reset: the merge can take the world's spares instead of copying
-            pair = self.world._world_observe_with_spares()
-            if pair is not None:
-                obs = self._observe(world_obs=pair[0])
-                self._keep_spares(obs, pair[1])
-        if obs is None:
-            obs = self._observe()
         return TensorDict(
             {
-                **obs,
+                **self._observe_step(self.world, terminated | truncated, want_spares),
                 "reward": reward.float().unsqueeze(-1),
                 "done": (terminated | truncated).unsqueeze(-1),
                 "terminated": terminated.unsqueeze(-1),

@@ -108,9 +108,11 @@ class ContinuousSketchEnv(SketchEnv):
             device=dev,
         )
 
-    def _observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def _observe(
+        self, rows: torch.Tensor | None = None, world_obs: dict[str, torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
         success = self.success if rows is None else self.success[rows]
-        return {**super()._observe(rows), "success": success.clone()}
+        return {**super()._observe(rows, world_obs), "success": success.clone()}
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         if kwargs.get("restore") is None:
