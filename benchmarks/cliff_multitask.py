@@ -68,15 +68,18 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     plt.close(fig)
 
 
-def outcomes(env, actor, episodes: int) -> dict[str, dict[str, float]]:
+def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict[str, float]]:
     """How the episodes of ``actor`` end, per path: the fractions that reach the goal, fall
     (or tip over), stop the sketch early and time out, and the mean share of the path walked.
 
     One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`), ``episodes``
-    in all, tasks drawn uniformly; the world's state is read before the auto-reset.
+    in all, tasks drawn uniformly; the world's state is read before the auto-reset. ``mode``:
+    sampled actions or their mode (``eval.mode``).
     """
     import torch
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.envs.utils import set_exploration_type
+
+    from torchrl_sketch.trainer import exploration_for
 
     world, names = env.world, env.task_names
     n = len(names)
@@ -84,7 +87,7 @@ def outcomes(env, actor, episodes: int) -> dict[str, dict[str, float]]:
     tally = torch.zeros(n, len(kinds))
     walked = torch.zeros(n)
     env.task_probs = torch.ones(n)  # uniform, whatever an earlier evaluation left there
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+    with torch.no_grad(), set_exploration_type(exploration_for(mode)):
         while tally.sum() < episodes:
             td = env.reset()
             pending = torch.ones(env.batch_size[0], dtype=torch.bool)
@@ -160,12 +163,16 @@ def main(argv: list[str] | None = None) -> dict:
     summary = trainer.train()
     train_minutes = (time.perf_counter() - start) / 60
     final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
-    per_task = evaluate(final_env, trainer.actor, args.eval_episodes).tolist()
+    per_task = evaluate(
+        final_env, trainer.actor, args.eval_episodes, mode=trainer.eval_mode
+    ).tolist()
     names = list(trainer.env.task_names)
     mean = sum(per_task) / len(per_task)
     trainer.history.append({"frames": trainer.frames, "episodes": trainer.episodes,
                             "completion": mean, "per_task": dict(zip(names, per_task))})  # fmt: skip
-    ends = outcomes(final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2))
+    ends = outcomes(
+        final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2), trainer.eval_mode
+    )
     curve = out / "learning_curve_steps.png"
     plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
     print(format_table(names, per_task))

@@ -47,7 +47,9 @@ coordinate along the path, in tiles (``k + u . d_k`` on the path's ``k``-th tile
 offset above and ``d_k`` the direction of the path at that tile; it is held while the torso is
 off the path); plus ``goal_bonus`` when the torso is over the goal tile (``terminated``); minus
 ``fall_penalty`` when the torso falls below ``fall_height`` (``terminated``); minus
-``ctrl_cost * |a|^2``; plus ``alive_bonus`` per env step. With ``upright_min`` set, an ant
+``ctrl_cost * |a|^2``; plus ``alive_bonus`` per env step. With ``fall_forfeits_progress`` a
+fall also takes back the progress reward of the episode so far (potential-based shaping that
+ends at 0 on a fall: diving forward earns nothing). With ``upright_min`` set, an ant
 whose torso tilts past that cosine (0: lying on its side, the usual point of no return) has
 fallen too: it cannot right itself, so its episode ends there instead of idling to the time
 limit. Defaults: 0.1 per tile of progress (at most 0.9 over a whole path), +1 at the goal, -1
@@ -405,6 +407,11 @@ class CliffEnv(TaskWorld):
             the cosine of its torso's tilt drops below it (0: on its side; -1: never).
         alive_bonus: reward per env step (each step the ant is simulated; Ant-v5's healthy
             reward), 0 by default.
+        fall_forfeits_progress: if true, a fall also takes back the progress reward paid in
+            the episode so far (``progress_reward`` times the path coordinate gained since
+            the reset). The progress reward is then potential-based shaping that ends at 0 on
+            a fall (Ng et al., 1999): a fall returns ``-fall_penalty`` however far the ant
+            got, so diving forward and tipping over earns nothing.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -422,7 +429,8 @@ class CliffEnv(TaskWorld):
 
     _has_frame_skip = True  # frame_skip is physics steps per env step, done here (no transform)
     _state_names = (
-        "task", "steps", "tiles", "n_tiles", "tile_dir", "progress", "tile_index", "step_reward",
+        "task", "steps", "tiles", "n_tiles", "tile_dir", "progress", "start_progress", "tile_index",
+        "step_reward",
     )  # fmt: skip
 
     def __init__(
@@ -443,6 +451,7 @@ class CliffEnv(TaskWorld):
         obs_dtype: torch.dtype = torch.float32,
         upright_min: float | None = None,
         alive_bonus: float = 0.0,
+        fall_forfeits_progress: bool = False,
     ) -> None:
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
@@ -467,6 +476,7 @@ class CliffEnv(TaskWorld):
         self.ctrl_cost, self.reset_noise = float(ctrl_cost), float(reset_noise)
         self.upright_min = None if upright_min is None else float(upright_min)
         self.alive_bonus = float(alive_bonus)
+        self.fall_forfeits_progress = bool(fall_forfeits_progress)
         self.tile_size = r.tile_size
         B, T, L = self.num_envs, r.max_tiles, r.max_sketch_len
         # the task table: one unit step per sketch position (0 past the sketch), sketch lengths
@@ -502,6 +512,7 @@ class CliffEnv(TaskWorld):
         self.n_tiles = torch.full((B,), 2, dtype=torch.long)
         self.tile_dir = torch.zeros(B, T, 2)
         self.progress = torch.zeros(B, dtype=torch.float64)
+        self.start_progress = torch.zeros(B, dtype=torch.float64)  # path coordinate at reset
         self.tile_index = torch.zeros(B, dtype=torch.long)  # -1 while off the path
         self.step_reward = torch.zeros(B)
         o = torch.arange(WINDOW) - WINDOW // 2
@@ -633,6 +644,7 @@ class CliffEnv(TaskWorld):
         self._state[rows.numpy()] = state
         self.progress[rows] = 0.0
         self._update_progress(rows)
+        self.start_progress[rows] = self.progress[rows]
         self.step_reward[rows] = 0.0
 
     def _check_q(self, value: torch.Tensor, dim: int, name: str) -> torch.Tensor:
@@ -709,8 +721,13 @@ class CliffEnv(TaskWorld):
         return failed.to(self.device)
 
     def _reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
-        """Reward of the last step: progress (and control cost), goal bonus, fall penalty."""
-        bonus = self.goal_bonus * goal.float() - self.fall_penalty * failed.float()
+        """Reward of the last step: progress (and control cost), goal bonus, fall penalty (and,
+        with ``fall_forfeits_progress``, the episode's progress reward taken back)."""
+        penalty = torch.full(failed.shape, self.fall_penalty, device=self.device)
+        if self.fall_forfeits_progress:
+            gained = (self.progress - self.start_progress).float().to(self.device)
+            penalty = penalty + self.progress_reward * gained
+        bonus = self.goal_bonus * goal.float() - torch.where(failed, penalty, 0.0)
         return self.step_reward.to(self.device) + bonus
 
     def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -794,7 +811,8 @@ class CliffEnv(TaskWorld):
             if qvel.shape[1] != self.nv or not torch.isfinite(qvel).all():
                 raise ValueError(f"qvel must be finite with shape ({n}, {self.nv})")
             self._state[idx, self._qvel_at : self._qvel_at + self.nv] = qvel.numpy()
-        self._update_progress(rows)
+        # a teleport pays no progress, so fall_forfeits_progress must not take it back either
+        self.start_progress[rows] += self._update_progress(rows)
 
     def tile_centers(self, index: int = 0) -> torch.Tensor:
         """World xy (metres) of the tiles of row ``index``, start first, goal last."""

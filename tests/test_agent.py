@@ -583,3 +583,29 @@ def test_sparse_mlp_critic_equals_the_dense_one():
     assert torch.allclose(sparse.first_weight.grad, dense.net[0].weight.grad.t(), atol=1e-5)
     with pytest.raises(ValueError, match="disabled norm"):
         TaskMLPCritic(16, 3, [8], sparse=True)
+
+
+def test_evaluation_samples_or_takes_the_mode_as_asked():
+    from torchrl.envs.utils import ExplorationType, exploration_type
+
+    from torchrl_sketch.trainer import Trainer, evaluate
+
+    seen = []
+
+    def actor(td):
+        seen.append(exploration_type())
+        return td
+
+    for mode, expected in (
+        ("sample", ExplorationType.RANDOM),
+        ("mean", ExplorationType.DETERMINISTIC),
+    ):
+        seen.clear()
+        evaluate(_QuickWinsEnv(8), actor, episodes_per_task=4, mode=mode)
+        assert seen and set(seen) == {expected}
+    with pytest.raises(ValueError, match=r"eval.mode='best'.*'sample', 'mean'"):
+        evaluate(_QuickWinsEnv(8), actor, episodes_per_task=4, mode="best")
+    with pytest.raises(ValueError, match=r"eval.mode='best'"):  # at construction, not later
+        Trainer(
+            {"env": {"n_envs": 4}, "collector": {"frames_per_batch": 8}, "eval": {"mode": "best"}}
+        )

@@ -236,6 +236,34 @@ def test_falling_terminates_with_the_penalty():
     assert world.physics_state()["qpos"][0, 2].item() < world.fall_height
 
 
+@pytest.mark.parametrize("forfeit", [False, True])
+def test_a_fall_can_take_back_the_progress_reward_of_the_episode(forfeit: bool):
+    world = CliffEnv(batch_size=[2], seed=0, progress_reward=5.0, fall_penalty=0.5,
+                     fall_forfeits_progress=forfeit)  # fmt: skip
+    env = ContinuousSketchEnv(world)
+    td = reset_task(env, env.task_names.index("path 1"), [3, 1, 1])  # east, 4 tiles
+    teleport(world, (3.5, 0.3))  # a teleport is no progress: nothing to take back either
+    assert (world.progress - world.start_progress)[0].item() == pytest.approx(0.0, abs=1e-9)
+    q = world.physics_state()["qpos"][:1]
+    world.set_physics_state(q, torch.tensor([[2.0] + [0.0] * 13]), rows=[0])  # sliding east
+    paid, total = 0.0, 0.0
+    for _ in range(10):
+        out, td = step(env, td, stop=0)
+        paid += out["next", "reward"][0].item()
+    assert paid > 0.5  # the slide paid progress
+    total = paid
+    teleport(world, (world.physics_state()["qpos"][0, 0].item(), -world.tile_size), z=0.6)
+    for _ in range(40):  # over the void: progress is held until the fall
+        out, td = step(env, td, stop=0)
+        total += out["next", "reward"][0].item()
+        if out["next", "done"][0]:
+            break
+    assert out["next", "terminated"][0].item() and not out["next", "success"][0].item()
+    expected = -0.5 if forfeit else paid - 0.5
+    assert total == pytest.approx(expected, abs=1e-4)
+    assert not out["next", "done"][1]  # the other ant keeps its progress
+
+
 def test_tipping_over_counts_as_a_fall_when_asked_and_the_alive_bonus_is_paid():
     for upright_min, fails in ((None, False), (0.0, True), (-1.0, False)):
         world = CliffEnv(batch_size=[2], seed=0, upright_min=upright_min, alive_bonus=0.25)

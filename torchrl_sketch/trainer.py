@@ -55,7 +55,7 @@ ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv, "clif
 # world options read from the env config when set (the other worlds take none of them)
 WORLD_OPTIONS: dict[str, tuple[str, ...]] = {
     "cliff": ("n_threads", "frame_skip", "progress_reward", "goal_bonus", "fall_penalty",
-              "fall_height", "ctrl_cost", "upright_min", "alive_bonus"),
+              "fall_height", "ctrl_cost", "upright_min", "alive_bonus", "fall_forfeits_progress"),
     "craft": ("backend",),
 }  # fmt: skip
 AGENTS = ("modular",)
@@ -121,11 +121,30 @@ def _sparse_critic(choice: Any, policy: SketchPolicy) -> bool:
     return choice
 
 
+EVAL_MODES = {"sample": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC}
+
+
+def exploration_for(mode: str) -> ExplorationType:
+    """The exploration type of an evaluation ``mode``: ``"sample"`` draws the actions (the
+    paper's evaluation), ``"mean"`` takes each distribution's mode (for a continuous policy
+    the clipped mean torques and the likelier STOP flag, as continuous-control papers report)."""
+    if mode not in EVAL_MODES:
+        raise ValueError(f"eval.mode={mode!r}: expected one of {list(EVAL_MODES)}")
+    return EVAL_MODES[mode]
+
+
 @torch.no_grad()
 def evaluate(
-    env: SketchEnv, actor: nn.Module, episodes_per_task: int, max_steps: int = 100_000
+    env: SketchEnv,
+    actor: nn.Module,
+    episodes_per_task: int,
+    max_steps: int = 100_000,
+    mode: str = "sample",
 ) -> torch.Tensor:
-    """Task completion of ``actor`` (sampling its actions): mean final 0/1 success per task.
+    """Task completion of ``actor``: mean final 0/1 success per task.
+
+    ``mode="sample"`` (default) samples the actions, ``"mean"`` takes their mode (see
+    :func:`exploration_for`).
 
     The success is ``("next", "success")`` where the env writes it (worlds with a shaped
     reward), else the final reward.
@@ -140,7 +159,7 @@ def evaluate(
     count = torch.zeros(n_tasks)
     short = torch.ones(n_tasks)
     steps = 0
-    with set_exploration_type(ExplorationType.RANDOM):
+    with set_exploration_type(exploration_for(mode)):
         while short.sum() > 0 and steps < max_steps:
             env.task_probs = short
             td = env.reset()
@@ -276,6 +295,8 @@ class Trainer:
         self.eval_every = int(_get(cfg, "eval.every", 50))
         self.eval_episodes = int(_get(cfg, "eval.episodes_per_task", 100))
         self.eval_envs = int(_get(cfg, "eval.n_envs", 500))
+        self.eval_mode = str(_get(cfg, "eval.mode", "sample"))
+        exploration_for(self.eval_mode)  # a bad mode fails here, not at the first evaluation
         self.ckpt_every = int(_get(cfg, "checkpoint.every", 0))
         self.max_updates = _get(cfg, "collector.max_updates")
         self.max_frames = _get(cfg, "collector.max_frames")
@@ -405,7 +426,7 @@ class Trainer:
         with torch.random.fork_rng():
             torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
             env = make_sketch_env(self.cfg, self.eval_envs, self.seed + 7919 * (self.updates + 1))
-            return evaluate(env, self.actor, self.eval_episodes)
+            return evaluate(env, self.actor, self.eval_episodes, mode=self.eval_mode)
 
     def train(self) -> dict[str, Any]:
         """Trains until a stop criterion (updates, frames, episodes, minutes, target) holds."""
