@@ -68,13 +68,19 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     plt.close(fig)
 
 
-def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict[str, float]]:
-    """How the episodes of ``actor`` end, per path: the fractions that reach the goal, fall
-    (or tip over), stop the sketch early and time out, and the mean share of the path walked.
+KINDS = ("goal", "tipped over", "fell off", "stopped", "timed out")
 
-    One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`), ``episodes``
-    in all, tasks drawn uniformly; the world's state is read before the auto-reset. ``mode``:
-    sampled actions or their mode (``eval.mode``).
+
+def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]:
+    """How the episodes of ``actor`` end, per path and per path length.
+
+    ``"paths"``: per path, the fractions that reach the goal, tip over on the path (torso
+    tilted past ``upright_min``), fall off it (torso below the tiles), stop the sketch early
+    and time out, and the mean share of the path walked. ``"lengths"``: per path length in
+    tiles past the start tile (all segments together), the episodes and the share that reach
+    the goal. One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`),
+    ``episodes`` in all, tasks drawn uniformly; the world's state is read before the
+    auto-reset. ``mode``: sampled actions or their mode (``eval.mode``).
     """
     import torch
     from torchrl.envs.utils import set_exploration_type
@@ -83,9 +89,9 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict[
 
     world, names = env.world, env.task_names
     n = len(names)
-    kinds = ("goal", "fell", "stopped", "timed out")
-    tally = torch.zeros(n, len(kinds))
+    tally = torch.zeros(n, len(KINDS))
     walked = torch.zeros(n)
+    by_length = torch.zeros(world.rules.max_tiles, 2)  # (episodes, goals) per path length
     env.task_probs = torch.ones(n)  # uniform, whatever an earlier evaluation left there
     with torch.no_grad(), set_exploration_type(exploration_for(mode)):
         while tally.sum() < episodes:
@@ -98,27 +104,48 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict[
                 if done.any():
                     won = nxt["success"].reshape(-1)
                     fell = world._failed().reshape(-1) & ~won
+                    low = world.physics_state()["qpos"][:, 2] < world.fall_height
                     timeout = nxt["truncated"].reshape(-1) & ~won & ~fell
-                    kind = torch.where(won, 0, torch.where(fell, 1, torch.where(timeout, 3, 2)))
+                    kind = torch.where(
+                        won,
+                        0,
+                        torch.where(fell, torch.where(low, 2, 1), torch.where(timeout, 4, 3)),
+                    )
                     task = data["task"].reshape(-1)
-                    share = world.progress.float() / (world.n_tiles - 1).clamp_min(1).float()
-                    tally.index_put_((task[done], kind[done]), torch.ones(int(done.sum())), True)
+                    length = world.n_tiles - 1
+                    share = world.progress.float() / length.clamp_min(1).float()
+                    ones = torch.ones(int(done.sum()))
+                    tally.index_put_((task[done], kind[done]), ones, True)
                     walked.index_add_(0, task[done], share.clamp(0, 1)[done])
+                    by_length.index_put_((length[done], torch.zeros_like(length[done])), ones, True)
+                    by_length.index_put_((length[done], torch.ones_like(length[done])),
+                                         won[done].float(), True)  # fmt: skip
                     pending &= ~done
                 td = env.maybe_reset(env.step_mdp(data))
     count = tally.sum(1).clamp_min(1)
-    return {
-        name: {**{k: float(tally[i, j] / count[i]) for j, k in enumerate(kinds)},
+    paths = {
+        name: {**{k: float(tally[i, j] / count[i]) for j, k in enumerate(KINDS)},
                "path walked": float(walked[i] / count[i]), "episodes": int(tally[i].sum())}
         for i, name in enumerate(names)
     }  # fmt: skip
+    lengths = {
+        int(k): {"episodes": int(e), "goal": float(g / e)}
+        for k, (e, g) in enumerate(by_length.tolist())
+        if e > 0
+    }
+    return {"paths": paths, "lengths": lengths}
 
 
-def print_outcomes(table: dict[str, dict[str, float]]) -> None:
-    cols = ("goal", "fell", "stopped", "timed out", "path walked")
+def print_outcomes(table: dict[str, dict]) -> None:
+    cols = (*KINDS, "path walked")
     print(f"{'path':<10}" + "".join(f"{c:>12}" for c in cols))
-    for name, row in table.items():
+    for name, row in table["paths"].items():
         print(f"{name:<10}" + "".join(f"{row[c]:>12.3f}" for c in cols))
+    print("goal reached by path length (tiles past the start tile):")
+    print(
+        "  "
+        + "   ".join(f"{k}: {v['goal']:.2f} ({v['episodes']})" for k, v in table["lengths"].items())
+    )
 
 
 def main(argv: list[str] | None = None) -> dict:

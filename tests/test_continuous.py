@@ -312,7 +312,7 @@ def test_cliff_benchmark_outcome_table_adds_up():
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from cliff_multitask import outcomes
+    from cliff_multitask import outcomes, print_outcomes
 
     threads = torch.get_num_threads()
     try:
@@ -320,16 +320,25 @@ def test_cliff_benchmark_outcome_table_adds_up():
         t = Trainer(cfg, run_dir=None)
         env = make_sketch_env(cfg, 4, 1)
         env.task_probs = torch.tensor([1.0, 0.0])  # as an evaluation may leave it
-        table = outcomes(env, t.actor, 16)
+        out = outcomes(env, t.actor, 16)
+        table = out["paths"]
         assert all(row["episodes"] > 0 for row in table.values())
         assert set(table) == {"path 0", "path 4"}
-        assert sum(row["episodes"] for row in table.values()) >= 8
+        episodes = sum(row["episodes"] for row in table.values())
+        assert episodes >= 8
         for row in table.values():
             if row["episodes"]:
-                total = row["goal"] + row["fell"] + row["stopped"] + row["timed out"]
-                assert total == pytest.approx(1.0)
+                kinds = ("goal", "tipped over", "fell off", "stopped", "timed out")
+                assert sum(row[k] for k in kinds) == pytest.approx(1.0)
                 assert 0.0 <= row["path walked"] <= 1.0
         # 30 steps (1.5 s) are too few to walk a path: the untrained ants mostly time out
         assert max(row["timed out"] for row in table.values()) > 0
+        # path 0 (1 segment) has 1-3 tiles past the start, path 4 (2 segments) 2-6
+        lengths = out["lengths"]
+        assert sum(v["episodes"] for v in lengths.values()) == episodes
+        assert set(lengths) <= set(range(1, 7)) and all(
+            0 <= v["goal"] <= 1 for v in lengths.values()
+        )
+        print_outcomes(out)  # the printed table takes the same structure
     finally:
         torch.set_num_threads(threads)
