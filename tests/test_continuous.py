@@ -51,6 +51,21 @@ def test_routing_gives_no_gradient_to_other_subpolicies():
         assert others.abs().sum() == 0, name
 
 
+def test_min_std_is_a_floor_under_the_torque_noise():
+    torch.manual_seed(2)
+    td = batch(n=12)
+    policy = ContinuousSketchPolicy(SYMBOLS, 6, 3, hidden=4, log_std_init=-0.5, min_std=0.2)
+    out = policy(td.clone())
+    assert torch.allclose(out["scale"], torch.full_like(out["scale"], math.exp(-0.5)), atol=1e-6)
+    out["scale"].sum().backward()  # the gradient reaches log_std through the floor
+    assert policy.stack.log_std.grad.abs().sum() > 0
+    with torch.no_grad():
+        policy.stack.log_std.fill_(-30.0)  # what a collapsing policy would do
+    assert torch.allclose(policy(td.clone())["scale"], torch.full((12, 3), 0.2))
+    with pytest.raises(ValueError, match=r"min_std=0.7 must be in \[0, exp\(log_std_init\)\)"):
+        ContinuousSketchPolicy(SYMBOLS, 6, 3, log_std_init=-0.5, min_std=0.7)
+
+
 def test_routing_matches_each_subpolicy_alone_and_stop_bias():
     torch.manual_seed(1)
     policy = ContinuousSketchPolicy(SYMBOLS, 6, 3, hidden=4, activation="tanh")

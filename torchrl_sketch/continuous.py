@@ -133,6 +133,9 @@ class ContinuousSubpolicyStack(nn.Module):
         stop_bias: initial bias of the STOP logit (the go logit's is 0): -3 as in the paper's
             discrete agent.
         log_std_init: initial ``log sigma`` of every torque.
+        min_std: a floor under every ``sigma``: ``sigma = min_std + exp(log_std)`` (the
+            parameter is initialised so that ``sigma`` starts at ``exp(log_std_init)``), so
+            the torque noise cannot collapse while gradients still reach ``log_std``. 0: off.
         activation: ``"tanh"`` or ``"relu"``.
         out_scale: scale of the last layer's initial weights (small: near-zero initial means
             and a STOP probability near ``sigmoid(stop_bias)`` everywhere).
@@ -148,6 +151,7 @@ class ContinuousSubpolicyStack(nn.Module):
         log_std_init: float = -0.5,
         activation: str = "tanh",
         out_scale: float = 0.01,
+        min_std: float = 0.0,
     ) -> None:
         super().__init__()
         hidden = [int(hidden)] if isinstance(hidden, int) else [int(h) for h in hidden]
@@ -174,7 +178,13 @@ class ContinuousSubpolicyStack(nn.Module):
                 bias[:, action_dim + 1] = stop_bias
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(bias))
-        self.log_std = nn.Parameter(torch.full((n_symbols, action_dim), float(log_std_init)))
+        self.min_std = float(min_std)
+        if not 0.0 <= self.min_std < math.exp(float(log_std_init)):
+            raise ValueError(
+                f"min_std={min_std} must be in [0, exp(log_std_init)) = [0, {math.exp(log_std_init):.4g})"
+            )
+        init = math.log(math.exp(float(log_std_init)) - self.min_std)
+        self.log_std = nn.Parameter(torch.full((n_symbols, action_dim), init))
         self.register_buffer("frozen", torch.zeros(n_symbols, dtype=torch.bool))
         for p in self.parameters():
             p.register_hook(self._mask_frozen)
@@ -213,7 +223,7 @@ class ContinuousSubpolicyStack(nn.Module):
         else:
             out = _grouped(x, sym, self.n_symbols, mlp)
         loc, logits = out[:, : self.action_dim], out[:, self.action_dim :]
-        scale = self.log_std[sym].exp() if sym.numel() else loc.new_ones(loc.shape)
+        scale = self.log_std[sym].exp() + self.min_std if sym.numel() else loc.new_ones(loc.shape)
         d = self.action_dim
         return loc.view(*batch, d), scale.view(*batch, d), logits.view(*batch, 2)
 
@@ -240,7 +250,8 @@ class ContinuousSketchPolicy(TensorDictModule):
         symbols: symbol names (index order, as ``ContinuousSketchEnv.symbols``).
         in_dim: observation features.
         action_dim: torques per action.
-        hidden, stop_bias, log_std_init, activation: see :class:`ContinuousSubpolicyStack`.
+        hidden, stop_bias, log_std_init, activation, min_std: see
+            :class:`ContinuousSubpolicyStack`.
         norm: the observation statistics (shared with a critic); ``None``: a new one.
         in_keys: ``[observation key, symbol key]``; out_keys: ``[loc, scale, stop logits]``.
 
@@ -264,6 +275,7 @@ class ContinuousSketchPolicy(TensorDictModule):
         log_std_init: float = -0.5,
         activation: str = "tanh",
         norm: RunningNorm | None = None,
+        min_std: float = 0.0,
         in_keys: Sequence[NestedKey] = ("observation", "symbol"),
         out_keys: Sequence[NestedKey] = ("loc", "scale", "stop_logits"),
     ) -> None:
@@ -271,8 +283,9 @@ class ContinuousSketchPolicy(TensorDictModule):
         if len(set(symbols)) != len(symbols) or not symbols:
             raise ValueError(f"symbols must be distinct and non-empty, got {symbols}")
         stack = ContinuousSubpolicyStack(
-            len(symbols), in_dim, action_dim, hidden, stop_bias, log_std_init, activation
-        )
+            len(symbols), in_dim, action_dim, hidden, stop_bias, log_std_init, activation,
+            min_std=min_std,
+        )  # fmt: skip
         norm = RunningNorm(in_dim) if norm is None else norm
         super().__init__(_Normalized(norm, stack), in_keys=list(in_keys), out_keys=list(out_keys))
         self.symbols = symbols
@@ -598,7 +611,7 @@ def make_continuous_agent(
     """Policy, actor and critic for a continuous sketch env from the trainer config ``cfg``.
 
     Reads ``agent.hidden`` (an int or a list: the subpolicy MLP), ``agent.stop_bias``,
-    ``agent.log_std_init``, ``agent.activation``, ``agent.obs_norm`` (standardize observations
+    ``agent.log_std_init``, ``agent.min_std``, ``agent.activation``, ``agent.obs_norm`` (standardize observations
     with running statistics, shared by actor and critic), ``agent.critic`` and
     ``agent.critic_hidden`` (a list: an MLP critic, :class:`TaskMLPCritic`; empty or null: the
     paper's linear critic of :func:`~torchrl_sketch.critic.make_critic`) and
@@ -617,6 +630,7 @@ def make_continuous_agent(
         hidden=_cfg(cfg, "agent.hidden", (64, 64)),
         stop_bias=float(_cfg(cfg, "agent.stop_bias", -3.0)),
         log_std_init=float(_cfg(cfg, "agent.log_std_init", -0.5)),
+        min_std=float(_cfg(cfg, "agent.min_std", 0.0)),
         activation=_cfg(cfg, "agent.activation", "tanh"),
         norm=norm,
     )
