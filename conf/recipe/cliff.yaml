@@ -28,6 +28,11 @@ env:
   # 20.4k episodes without it. An alive bonus (0.05 per step, goal bonus 10) on top made the
   # ant idle instead: 0.17 after 1.09M steps.
   upright_min: 0.0
+  # Also measured (single-segment paths, 1 thread each, two runs side by side): a fall
+  # penalty of 5 with quitting charged as a fall: 0.25 at 1.6M steps (slower ants, still 80%
+  # falls); env.fall_forfeits_progress=true (a fall takes back the episode's progress reward):
+  # 0.11-0.24 from scratch at 1.6M steps, tipping still ends 41-70% of the episodes; a
+  # control cost of 0.005 (with fall_penalty 1 and quit_is_failure): 0.35 after 4.08M.
 agent:
   hidden: [64, 64]          # subpolicy MLP (tanh)
   activation: tanh
@@ -35,6 +40,10 @@ agent:
                             # the paper's -3 (p ~ 0.05, for 15-step subtasks) gave 12-step
                             # episodes and completion 0.03 after 140k steps here
   log_std_init: -0.5
+  min_std: 0.0              # floor under the torque noise; without one the noise collapses
+                            # (sigma 0.6 -> 0.1 by 1.2M steps). 0.2 gave 0.35 after 3.86M steps,
+                            # as without; loss.entropy_coef=0.01 instead makes sigma explode
+                            # (the bonus is the unclipped Gaussian's entropy): 0.24-0.34
   obs_norm: true
   critic_hidden: [64, 64]   # MLP critic with one output per task (null: the paper's linear critic)
   critic_per_step: true     # ... and per sketch position (the value of a state depends on the
