@@ -435,7 +435,7 @@ def test_pieces_train_under_stock_clip_ppo_and_gae():
         opt.zero_grad()
         total.backward()
         opt.step()
-        critic_losses.append(float(out["loss_critic"]))
+        critic_losses.append(float(out["loss_critic"].detach()))
     after = torch.cat([p.detach().flatten() for p in policy.parameters()])
     assert not torch.equal(before, after)
     assert critic_losses[-1] < critic_losses[0]
