@@ -33,6 +33,8 @@ env:
   # falls); env.fall_forfeits_progress=true (a fall takes back the episode's progress reward):
   # 0.11-0.24 from scratch at 1.6M steps, tipping still ends 41-70% of the episodes; a
   # control cost of 0.005 (with fall_penalty 1 and quit_is_failure): 0.35 after 4.08M.
+  # upright_min 0.5 (tilts past 60 degrees end the episode): 0.33 after 1.81M steps (22 min);
+  # with fall_forfeits_progress and quit_is_failure as well: 0.14 after 1.64M.
 agent:
   hidden: [64, 64]          # subpolicy MLP (tanh)
   activation: tanh
