@@ -117,9 +117,7 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
                     ones = torch.ones(int(done.sum()))
                     tally.index_put_((task[done], kind[done]), ones, True)
                     walked.index_add_(0, task[done], share.clamp(0, 1)[done])
-                    by_length.index_put_((length[done], torch.zeros_like(length[done])), ones, True)
-                    by_length.index_put_((length[done], torch.ones_like(length[done])),
-                                         won[done].float(), True)  # fmt: skip
+                    by_length.index_add_(0, length[done], torch.stack([ones, won[done].float()], 1))
                     pending &= ~done
                 td = env.maybe_reset(env.step_mdp(data))
     count = tally.sum(1).clamp_min(1)

@@ -723,11 +723,11 @@ class CliffEnv(TaskWorld):
     def _reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         """Reward of the last step: progress (and control cost), goal bonus, fall penalty (and,
         with ``fall_forfeits_progress``, the episode's progress reward taken back)."""
-        penalty = torch.full(failed.shape, self.fall_penalty, device=self.device)
+        penalty = self.fall_penalty
         if self.fall_forfeits_progress:
             gained = (self.progress - self.start_progress).float().to(self.device)
             penalty = penalty + self.progress_reward * gained
-        bonus = self.goal_bonus * goal.float() - torch.where(failed, penalty, 0.0)
+        bonus = self.goal_bonus * goal.float() - penalty * failed.float()
         return self.step_reward.to(self.device) + bonus
 
     def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
