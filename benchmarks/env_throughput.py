@@ -162,34 +162,46 @@ def maze_main(args) -> None:
         print(headline_line("maze", headline, ref))
 
 
-def cliff_loop_rate(env, seconds: float, stop_prob: float = 0.0) -> tuple[float, float]:
+CLIFF_WARMUP = 20  # env steps (1 s) before timing: the ants have dropped onto their tiles
+CLIFF_MIN_STEPS = 10  # timed env steps at least, however large the batch
+
+
+def cliff_loop_rate(
+    env, seconds: float, stop_prob: float = 0.0, warmup: int = CLIFF_WARMUP
+) -> tuple[float, float]:
     """Env steps per second of ``step_and_maybe_reset`` with uniformly random torques, and the
-    cores it kept busy (process CPU time over wall time)."""
+    cores it kept busy (process CPU time over wall time).
+
+    Timing starts after ``warmup`` untimed env steps from a reset: fresh ants start 0.75 m up
+    and fall freely for the first few steps, without contacts (cheap physics), so a short
+    measurement from a reset would be mostly that.
+    """
     B = env.batch_size[0]
     g = torch.Generator().manual_seed(0)
     torques = torch.rand(64, B, 8, generator=g) * 2 - 1
     stops = (torch.rand(64, B, generator=g) < stop_prob).long()
     td = env.reset()
-    for i in range(3):  # warm-up
-        td["action"] = torques[i]
+    for i in range(warmup):
+        td["action"] = torques[i % 64]
         _, td = env.step_and_maybe_reset(td)
     steps, start, cpu = 0, time.perf_counter(), time.process_time()
     while True:
-        td["action"] = torques[steps % 64]
+        td["action"] = torques[(warmup + steps) % 64]
         if stop_prob:
             td["stop"] = stops[steps % 64]
         _, td = env.step_and_maybe_reset(td)
         steps += 1
         elapsed = time.perf_counter() - start
-        if elapsed > seconds and steps >= 3:
+        if elapsed > seconds and steps >= CLIFF_MIN_STEPS:
             return steps * B / elapsed, (time.process_time() - cpu) / elapsed
 
 
-def mj_step_loop_rate(world, seconds: float) -> float:
+def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> float:
     """The single-threaded reference: a Python loop of ``mj_step`` per env per physics step.
 
-    Same models (with their paths) and frame skip as ``world``; fallen ants are put back on
-    their start tile (no observations are computed, which favours the reference).
+    Same models (with their paths), frame skip and random torques as ``world``; fallen ants
+    are put back on their start tile (no observations are computed, which favours the
+    reference). Timed after the same ``warmup`` env steps as :func:`cliff_loop_rate`.
     """
     import mujoco
 
@@ -200,9 +212,9 @@ def mj_step_loop_rate(world, seconds: float) -> float:
         mujoco.mj_resetData(m, d)
     rng = torch.Generator().manual_seed(0)
     torques = (torch.rand(64, B, 8, generator=rng) * 2 - 1).double().numpy()
-    steps, start = 0, time.perf_counter()
-    while True:
-        ctrl = torques[steps % 64]
+
+    def env_step(k: int) -> None:
+        ctrl = torques[k % 64]
         for i in range(B):
             m, d = models[i], datas[i]
             d.ctrl[:] = ctrl[i]
@@ -210,9 +222,15 @@ def mj_step_loop_rate(world, seconds: float) -> float:
                 mujoco.mj_step(m, d)
             if d.qpos[2] < world.fall_height:
                 mujoco.mj_resetData(m, d)
+
+    for k in range(warmup):
+        env_step(k)
+    steps, start = 0, time.perf_counter()
+    while True:
+        env_step(warmup + steps)
         steps += 1
         elapsed = time.perf_counter() - start
-        if elapsed > seconds and steps >= 3:
+        if elapsed > seconds and steps >= CLIFF_MIN_STEPS:
             return steps * B / elapsed
 
 
@@ -225,7 +243,10 @@ def cliff_main(args) -> None:
         args.batches = [1, 16, 64, 256]
     threads = CliffEnv(batch_size=[1]).n_threads
     print(f"cliff world: Ant-v5 physics (RK4, 5 x 0.01 s per env step), {threads} physics threads")
-    print("best of 2 interleaved rounds (the machine may be shared)")
+    print(
+        f"best of {args.rounds} interleaved rounds (the machine may be shared), each timed after "
+        f"{CLIFF_WARMUP} untimed env steps"
+    )
     print(
         f"{'batch':>7} {'world loop':>12} {'sketch loop':>12} {'1-thread world':>15} "
         f"{'mj_step loop':>13} {'x loop':>7} {'cores used':>9}"
@@ -240,7 +261,7 @@ def cliff_main(args) -> None:
         envs["one"].reset()
         best = dict.fromkeys(["world", "sketch", "one", "loop"], 0.0)
         busy = 0.0
-        for _ in range(2):
+        for _ in range(args.rounds):
             for name, env in envs.items():
                 rate, used = cliff_loop_rate(env, args.seconds, 0.01 if name == "sketch" else 0)
                 if name == "world" and rate > best[name]:
@@ -269,6 +290,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--batches", type=int, nargs="+", default=None,
                    help="batch sizes (default per world; craft/maze: 1 64 1024 4096 16384)")  # fmt: skip
     p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
+    p.add_argument("--rounds", type=int, default=2,
+                   help="cliff: interleaved rounds, best of which is shown")  # fmt: skip
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     args = p.parse_args(argv)
     if args.threads:

@@ -441,3 +441,26 @@ def test_offscreen_rgb_with_egl():
     head, shape = line.split(" ", 1)[0], line.split(") ")[0] + ")"
     assert head == "OK" and "(64, 96, 3)" in shape and "torch.uint8" in line
     assert int(line.rsplit(" ", 1)[1]) > 20  # the (yellow) goal tile is in view
+
+
+def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
+    """benchmarks/env_throughput.py --env cliff: the table and the headline line, with the
+    batched world and the mj_step reference both timed after the same untimed warm-up."""
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import env_throughput as bench
+
+    world = CliffEnv(batch_size=[2], seed=0, n_threads=1)
+    calls = []
+    step = world.step_and_maybe_reset
+    world.step_and_maybe_reset = lambda td: calls.append(1) or step(td)
+    rate, busy = bench.cliff_loop_rate(world, 0.0, warmup=3)
+    assert rate > 0 and busy > 0
+    assert len(calls) == 3 + bench.CLIFF_MIN_STEPS  # warm-up, then the fewest timed steps
+    assert bench.mj_step_loop_rate(world, 0.0, warmup=3) > 0
+    bench.main(["--env", "cliff", "--batches", "2", "--seconds", "0", "--rounds", "1"])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "best of 1 interleaved rounds" in lines[2]
+    assert lines[-1].startswith("cliff: ") and " env steps/s at batch 2, " in lines[-1]
+    assert lines[-1].endswith("x the single-threaded loop")
