@@ -9,6 +9,9 @@ Usage:
     python benchmarks/env_throughput.py [--env craft] [--batches 1 64 1024 4096 16384] [--seconds 2]
 
 The last line reads ``craft: <N> steps/s at batch 4096, <R>x the scalar reference``.
+``--env cliff`` compares the MuJoCo world with a single-threaded Python loop of ``mj_step``
+over the same models, and ends ``cliff: <N> env steps/s at batch <B>, <R>x the
+single-threaded loop`` (``--rounds``: best of how many interleaved rounds).
 """
 
 from __future__ import annotations
@@ -240,7 +243,7 @@ def cliff_main(args) -> None:
     from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 
     if args.batches is None:
-        args.batches = [1, 16, 64, 256]
+        args.batches = [1, 64, 1024, 4096]  # the headline: the largest
     threads = CliffEnv(batch_size=[1]).n_threads
     print(f"cliff world: Ant-v5 physics (RK4, 5 x 0.01 s per env step), {threads} physics threads")
     print(
@@ -288,7 +291,7 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="craft", choices=WORLDS)
     p.add_argument("--batches", type=int, nargs="+", default=None,
-                   help="batch sizes (default per world; craft/maze: 1 64 1024 4096 16384)")  # fmt: skip
+                   help="batch sizes (default per world; craft/maze: 1 64 1024 4096 16384, cliff: 1 64 1024 4096)")  # fmt: skip
     p.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     p.add_argument("--rounds", type=int, default=2,
                    help="cliff: interleaved rounds, best of which is shown")  # fmt: skip
