@@ -464,3 +464,20 @@ def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
     assert "best of 1 interleaved rounds" in lines[2]
     assert lines[-1].startswith("cliff: ") and " env steps/s at batch 2, " in lines[-1]
     assert lines[-1].endswith("x the single-threaded loop")
+
+
+def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
+    """benchmarks/cliff_open_floor.yaml (the learner check): one 20 m tile east of the start."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "cliff_open_floor.yaml"
+    rules = load_cliff_rules(path)
+    assert [(t.name, t.sketch) for t in rules.tasks] == [("east", ("east",))]
+    env = CliffEnv(batch_size=[2], rules=rules, seed=0, n_threads=1)
+    env.reset()
+    centers = env.tile_centers(0)
+    assert centers.tolist() == [[0.0, 0.0], [20.0, 0.0]]
+    q = env.physics_state()["qpos"]
+    q[:, 0] = torch.tensor([9.9, 10.1])  # just short of the goal tile, and just on it
+    env.set_physics_state(q)
+    assert env._goal().tolist() == [False, True]
