@@ -1,7 +1,8 @@
 # A learner check for the cliff world (not a task of the paper): one path, east, of a single
 # 20 m tile, so the goal edge lies 10 m east of the start and the edges to the sides 10 m away.
 # The ant barely meets the cliff; what remains is Gymnasium's Ant problem: learn to walk east.
-#   python benchmarks/cliff_multitask.py --tasks all env.rules=benchmarks/cliff_open_floor.yaml ...
+#   python benchmarks/cliff_multitask.py --tasks all env.rules=benchmarks/cliff_open_floor.yaml \
+#       env.progress_reward=400 ...   (20 per metre, as recipe=cliff pays on its 3 m tiles)
 # (see the README's table for the command and what it measured).
 tile_size: 20.0
 segment_length: [1, 1]

@@ -11,30 +11,31 @@ defaults:
 
 env:
   n_envs: 32
-  # Reward weights for learning (the world's defaults: 0.1 per tile, +1 goal, -1 fall).
-  # Measured on the 4 single-segment paths (completion ~0.2 in each case, 0.4-1.7M steps):
-  # - 1 per tile, no fall penalty: the ant learns to thrash in any direction (falls end 72% of
-  #   episodes; the successes are lunges onto 1-tile paths);
-  # - a fall penalty (0.5 or 1): a STOP on the last symbol ends the episode at 0, safer than
-  #   walking on, and PPO learns to quit (71-74% of episodes end by STOP);
-  # - 5 per tile: the subpolicies do learn their direction (north moves +y, ...).
-  # Hence a dominant progress reward and no explicit fall penalty: a fall still ends the
-  # episode and forfeits the progress and the goal bonus still to come.
-  progress_reward: 5.0      # per tile of progress
-  fall_penalty: 0.0
-  # An ant tipped on its side or back does not get up again: ending its episode there
-  # (as a fall) instead of idling to the time limit gave 0.33 on the single-segment paths
-  # after 1.62M env steps / 37.9k episodes (20 min, 1 thread), against 0.25 after 1.87M /
-  # 20.4k episodes without it. An alive bonus (0.05 per step, goal bonus 10) on top made the
-  # ant idle instead: 0.17 after 1.09M steps.
-  upright_min: 0.0
-  # Also measured (single-segment paths, 1 thread each, two runs side by side): a fall
-  # penalty of 5 with quitting charged as a fall: 0.25 at 1.6M steps (slower ants, still 80%
-  # falls); env.fall_forfeits_progress=true (a fall takes back the episode's progress reward):
-  # 0.11-0.24 from scratch at 1.6M steps, tipping still ends 41-70% of the episodes; a
-  # control cost of 0.005 (with fall_penalty 1 and quit_is_failure): 0.35 after 4.08M.
-  # upright_min 0.5 (tilts past 60 degrees end the episode): 0.33 after 1.81M steps (22 min);
-  # with fall_forfeits_progress and quit_is_failure as well: 0.14 after 1.64M.
+  # Gymnasium Ant-v5's reward, on the path: 20 per metre of progress (Ant-v5's forward reward,
+  # 1 per m/s in each 0.05 s step), its healthy reward (1 per step) and control cost
+  # (0.5 |a|^2); the episode ends when the ant tips over (upright_min 0) or falls off. Reaching
+  # the goal ends the episode as well, and with it the alive bonus still to come, so the goal
+  # pays that stream: alive_bonus / (1 - gamma) = 100. With a goal bonus of 10 the ants learn
+  # to walk but not to arrive: 0.23-0.32 at 1.6-2.3M steps on the single-segment paths, where
+  # 100 gave 0.47-0.61 from 1.8M steps on, and 0.58 after 4.92M steps in 52 min (by path
+  # length: 1 tile 0.98, 2 tiles 0.52, 3 tiles 0.27; 41% of one path's episodes end by STOP).
+  # The same reward on one 20 m tile (benchmarks/cliff_open_floor.yaml, no cliff near): the
+  # ants walk the 10 m east in 0.97 of the episodes after 614k env steps.
+  progress_reward: 60.0     # per 3 m tile
+  alive_bonus: 1.0
+  ctrl_cost: 0.5
+  goal_bonus: 100.0
+  fall_penalty: 0.0         # a fall forfeits the alive bonus still to come
+  upright_min: 0.0          # an ant on its side does not get up again: that is a fall
+  # The earlier recipe paid progress only (5 per tile, no alive bonus, no control cost, goal
+  # bonus 1): its ants learned to lunge onto a near tile and tip over, 0.30-0.39 on the
+  # single-segment paths from 1M to 5.5M env steps (83-88% on 1-tile paths, 5-19% on 3-tile
+  # ones). Its variants did no better (single-segment paths, 1 thread each, two runs side by
+  # side): a floor under the torque noise (min_std 0.2) 0.35 after 3.86M; gamma 0.995 0.38
+  # after 3.3M; 32 minibatches 0.35 at 4.9M; a fall penalty of 5 with quitting charged as a
+  # fall 0.16-0.28; env.fall_forfeits_progress=true 0.11-0.31; a control cost of 0.005 0.35
+  # after 4.08M; upright_min 0.5 0.33 after 1.81M; an alive bonus of 0.05 with goal bonus 10
+  # (and progress 5 per tile) made the ants idle: 0.17 after 1.09M.
 agent:
   hidden: [64, 64]          # subpolicy MLP (tanh)
   activation: tanh
@@ -42,10 +43,10 @@ agent:
                             # the paper's -3 (p ~ 0.05, for 15-step subtasks) gave 12-step
                             # episodes and completion 0.03 after 140k steps here
   log_std_init: -0.5
-  min_std: 0.0              # floor under the torque noise; without one the noise collapses
-                            # (sigma 0.6 -> 0.1 by 1.2M steps). 0.2 gave 0.35 after 3.86M steps,
-                            # as without; loss.entropy_coef=0.01 instead makes sigma explode
-                            # (the bonus is the unclipped Gaussian's entropy): 0.24-0.34
+  min_std: 0.2              # floor under the torque noise; without one the noise collapses
+                            # (sigma 0.6 -> 0.1 by 1.2M steps with the earlier reward);
+                            # loss.entropy_coef=0.01 instead makes sigma explode (the bonus is
+                            # the unclipped Gaussian's entropy): 0.24-0.34
   obs_norm: true
   critic_hidden: [64, 64]   # MLP critic with one output per task (null: the paper's linear critic)
   critic_per_step: true     # ... and per sketch position (the value of a state depends on the
