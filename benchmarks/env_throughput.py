@@ -169,6 +169,21 @@ CLIFF_WARMUP = 20  # env steps (1 s) before timing: the ants have dropped onto t
 CLIFF_MIN_STEPS = 10  # timed env steps at least, however large the batch
 
 
+def time_after_warmup(env_step, seconds: float, warmup: int) -> tuple[int, float, float]:
+    """Runs ``env_step(k)`` for ``k = 0, 1, ...``: ``warmup`` untimed steps, then timed ones for
+    ``seconds`` and at least :data:`CLIFF_MIN_STEPS`. Returns the timed steps, the wall time
+    and the process CPU time they took."""
+    for k in range(warmup):
+        env_step(k)
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
+    while True:
+        env_step(warmup + steps)
+        steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed > seconds and steps >= CLIFF_MIN_STEPS:
+            return steps, elapsed, time.process_time() - cpu
+
+
 def cliff_loop_rate(
     env, seconds: float, stop_prob: float = 0.0, warmup: int = CLIFF_WARMUP
 ) -> tuple[float, float]:
@@ -184,19 +199,16 @@ def cliff_loop_rate(
     torques = torch.rand(64, B, 8, generator=g) * 2 - 1
     stops = (torch.rand(64, B, generator=g) < stop_prob).long()
     td = env.reset()
-    for i in range(warmup):
-        td["action"] = torques[i % 64]
-        _, td = env.step_and_maybe_reset(td)
-    steps, start, cpu = 0, time.perf_counter(), time.process_time()
-    while True:
-        td["action"] = torques[(warmup + steps) % 64]
+
+    def env_step(k: int) -> None:
+        nonlocal td
+        td["action"] = torques[k % 64]
         if stop_prob:
-            td["stop"] = stops[steps % 64]
+            td["stop"] = stops[k % 64]
         _, td = env.step_and_maybe_reset(td)
-        steps += 1
-        elapsed = time.perf_counter() - start
-        if elapsed > seconds and steps >= CLIFF_MIN_STEPS:
-            return steps * B / elapsed, (time.process_time() - cpu) / elapsed
+
+    steps, elapsed, cpu = time_after_warmup(env_step, seconds, warmup)
+    return steps * B / elapsed, cpu / elapsed
 
 
 def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> float:
@@ -226,15 +238,8 @@ def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> floa
             if d.qpos[2] < world.fall_height:
                 mujoco.mj_resetData(m, d)
 
-    for k in range(warmup):
-        env_step(k)
-    steps, start = 0, time.perf_counter()
-    while True:
-        env_step(warmup + steps)
-        steps += 1
-        elapsed = time.perf_counter() - start
-        if elapsed > seconds and steps >= CLIFF_MIN_STEPS:
-            return steps * B / elapsed
+    steps, elapsed, _ = time_after_warmup(env_step, seconds, warmup)
+    return steps * B / elapsed
 
 
 def cliff_main(args) -> None:

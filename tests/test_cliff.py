@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 import torch
@@ -446,8 +447,6 @@ def test_offscreen_rgb_with_egl():
 def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
     """benchmarks/env_throughput.py --env cliff: the table and the headline line, with the
     batched world and the mj_step reference both timed after the same untimed warm-up."""
-    from pathlib import Path
-
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import env_throughput as bench
 
@@ -468,8 +467,6 @@ def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
 
 def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
     """benchmarks/cliff_open_floor.yaml (the learner check): one 20 m tile east of the start."""
-    from pathlib import Path
-
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "cliff_open_floor.yaml"
     rules = load_cliff_rules(path)
     assert [(t.name, t.sketch) for t in rules.tasks] == [("east", ("east",))]
