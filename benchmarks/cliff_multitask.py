@@ -68,15 +68,16 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     plt.close(fig)
 
 
-KINDS = ("goal", "tipped over", "fell off", "stopped", "timed out")
+KINDS = ("goal", "tipped over", "fell off", "quit", "subtask limit", "timed out")
 
 
 def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]:
     """How the episodes of ``actor`` end, per path and per path length.
 
     ``"paths"``: per path, the fractions that reach the goal, tip over on the path (torso
-    tilted past ``upright_min``), fall off it (torso below the tiles), stop the sketch early
-    and time out, and the mean share of the path walked. ``"lengths"``: per path length in
+    tilted past ``upright_min``), fall off it (torso below the tiles), end the sketch short of
+    the goal by their own STOP ("quit") or by the STOP that ``max_subtask_steps`` forces
+    ("subtask limit"), and time out; and the mean share of the path walked. ``"lengths"``: per path length in
     tiles past the start tile (all segments together), the episodes and the share that reach
     the goal. One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`),
     ``episodes`` in all, tasks drawn uniformly; the world's state is read before the
@@ -98,6 +99,7 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
             td = env.reset()
             pending = torch.ones(env.batch_size[0], dtype=torch.bool)
             while pending.any():
+                forced = env.subtask_steps >= env.max_subtask_steps  # before this step
                 data = env.step(actor(td))
                 nxt = data["next"]
                 done = nxt["done"].reshape(-1) & pending
@@ -106,10 +108,13 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
                     fell = world._failed().reshape(-1) & ~won
                     low = world.physics_state()["qpos"][:, 2] < world.fall_height
                     timeout = nxt["truncated"].reshape(-1) & ~won & ~fell
+                    stopped = torch.where(
+                        forced.reshape(-1) & (data["stop"].reshape(-1) == 0), 4, 3
+                    )
                     kind = torch.where(
                         won,
                         0,
-                        torch.where(fell, torch.where(low, 2, 1), torch.where(timeout, 4, 3)),
+                        torch.where(fell, torch.where(low, 2, 1), torch.where(timeout, 5, stopped)),
                     )
                     task = data["task"].reshape(-1)
                     length = world.n_tiles - 1

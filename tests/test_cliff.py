@@ -362,6 +362,33 @@ def test_quitting_the_sketch_can_be_charged_as_a_failure(quit_is_failure: bool):
     assert nxt["reward"][1].item() != pytest.approx(-0.7)
 
 
+def test_a_chosen_stop_short_of_the_goal_pays_the_quit_penalty_a_forced_one_does_not():
+    tasks = TensorDict({"task": torch.tensor([0, 0])}, batch_size=[2])  # 1 symbol
+    env = ContinuousSketchEnv(
+        CliffEnv(batch_size=[2], seed=0), quit_penalty=5.0, max_subtask_steps=1
+    )
+    plain = ContinuousSketchEnv(CliffEnv(batch_size=[2], seed=0), max_subtask_steps=1)
+    out = {}
+    for name, e in (("penalty", env), ("plain", plain)):
+        td = e.reset(tasks.clone())
+        td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([1, 0])
+        first = e.step(td)  # row 0 quits, row 1 walks one step
+        td = e.step_mdp(first)
+        td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([0, 0])
+        out[name] = (first["next"], e.step(td)["next"])  # row 1: STOP forced by the limit
+    quit, forced = out["penalty"]
+    assert quit["terminated"][0].item() and not quit["success"][0].item()
+    assert quit["reward"][0].item() == pytest.approx(out["plain"][0]["reward"][0].item() - 5.0)
+    assert forced["terminated"][1].item() and not forced["success"][1].item()
+    assert forced["reward"][1].item() == pytest.approx(out["plain"][1]["reward"][1].item())
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+def test_a_negative_or_non_finite_quit_penalty_is_refused(bad: float):
+    with pytest.raises(ValueError, match="quit_penalty"):
+        ContinuousSketchEnv(CliffEnv(batch_size=[1], seed=0), quit_penalty=bad)
+
+
 # ---------------------------------------------------------------------------------- bad input
 def test_bad_actions_and_worlds_are_refused():
     world = CliffEnv(batch_size=[2], seed=0)

@@ -253,6 +253,17 @@ def cliff_cfg(**over):
     return cfg
 
 
+def test_the_config_sets_the_quit_penalty_of_the_sketch_layer():
+    assert make_sketch_env(cliff_cfg(), 2, 0).quit_penalty == 0.0
+    env = make_sketch_env(cliff_cfg(env={"quit_penalty": 3.0}), 2, 0)
+    td = env.reset(TensorDict({"task": torch.tensor([0, 0])}, batch_size=[2]))  # path 0: 1 symbol
+    td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([1, 0])
+    reward = env.step(td)["next", "reward"].reshape(-1)
+    assert reward[0].item() == pytest.approx(-3.0)  # quit: nothing walked, the penalty charged
+    with pytest.raises(ValueError, match="quit_penalty=-1.0"):
+        make_sketch_env(cliff_cfg(env={"quit_penalty": -1.0}), 2, 0)
+
+
 def test_trainer_two_updates_on_cliff(tmp_path):
     threads = torch.get_num_threads()
     try:
@@ -331,7 +342,7 @@ def test_cliff_benchmark_outcome_table_adds_up():
 
     threads = torch.get_num_threads()
     try:
-        cfg = cliff_cfg(env={"max_steps": 30, "max_subtask_steps": 20})
+        cfg = cliff_cfg(env={"max_steps": 30, "max_subtask_steps": 20}, agent={"stop_bias": -7.0})
         t = Trainer(cfg, run_dir=None)
         env = make_sketch_env(cfg, 4, 1)
         env.task_probs = torch.tensor([1.0, 0.0])  # as an evaluation may leave it
@@ -343,11 +354,14 @@ def test_cliff_benchmark_outcome_table_adds_up():
         assert episodes >= 8
         for row in table.values():
             if row["episodes"]:
-                kinds = ("goal", "tipped over", "fell off", "stopped", "timed out")
+                kinds = ("goal", "tipped over", "fell off", "quit", "subtask limit", "timed out")
                 assert sum(row[k] for k in kinds) == pytest.approx(1.0)
                 assert 0.0 <= row["path walked"] <= 1.0
-        # 30 steps (1.5 s) are too few to walk a path: the untrained ants mostly time out
-        assert max(row["timed out"] for row in table.values()) > 0
+        # 30 steps (1.5 s) are too few to walk a path, and the untrained ants rarely STOP
+        # (stop_bias -7: p ~ 1e-3 per step): on path 0 (1 segment) the STOP forced after 20 steps ends the sketch;
+        # on path 4 it moves on to the second segment, and the 30-step limit ends the episode
+        assert table["path 0"]["subtask limit"] > 0.5 and table["path 0"]["timed out"] == 0
+        assert table["path 4"]["timed out"] > 0.5 and table["path 4"]["subtask limit"] == 0
         # path 0 (1 segment) has 1-3 tiles past the start, path 4 (2 segments) 2-6
         lengths = out["lengths"]
         assert sum(v["episodes"] for v in lengths.values()) == episodes

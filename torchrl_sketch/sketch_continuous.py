@@ -25,6 +25,7 @@ curricula and evaluation.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import torch
@@ -52,6 +53,11 @@ class ContinuousSketchEnv(SketchEnv):
         quit_is_failure: if true, a sketch ended by STOP short of success is charged as a
             failure by the world's reward (its fall penalty, say): otherwise, with a fall
             penalty, quitting early is the safe choice that a learner finds first.
+        quit_penalty: subtracted from the reward when the agent's own STOP (not one forced by
+            ``max_subtask_steps``) ends the sketch short of success and the world has not
+            failed. A sampled STOP head has a small chance to quit at every step, and on a
+            long last segment (hundreds of steps) these chances add up; with no reward after
+            a quit, nothing but this penalty teaches the head that quitting forfeits the goal.
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -79,8 +85,12 @@ class ContinuousSketchEnv(SketchEnv):
         reward_on: str = "goal",
         max_sketch_len: int | None = None,
         quit_is_failure: bool = False,
+        quit_penalty: float = 0.0,
     ) -> None:
         self.quit_is_failure = bool(quit_is_failure)
+        self.quit_penalty = float(quit_penalty)
+        if not math.isfinite(self.quit_penalty) or self.quit_penalty < 0:
+            raise ValueError(f"quit_penalty={quit_penalty!r}: expected a finite number >= 0")
         if not isinstance(world, TaskWorld):
             raise TypeError(f"world must be a TaskWorld, got {type(world).__name__}")
         if not world.action_spec.dtype.is_floating_point:
@@ -132,7 +142,8 @@ class ContinuousSketchEnv(SketchEnv):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         world = self.world
         action = world.check_actions(tensordict.get("action"))
-        stop = self._stop_input(tensordict) | (self.subtask_steps >= self.max_subtask_steps)
+        chosen = self._stop_input(tensordict)
+        stop = chosen | (self.subtask_steps >= self.max_subtask_steps)
         world._advance(action, ~stop)
         self.steps += 1
         self.subtask_steps = torch.where(stop, 0, self.subtask_steps + 1)
@@ -146,6 +157,9 @@ class ContinuousSketchEnv(SketchEnv):
             pay, terminated = ended & goal, ended | failed
         charged = failed | (ended & ~pay) if self.quit_is_failure else failed
         reward = world._reward(pay, charged) if hasattr(world, "_reward") else pay.float()
+        if self.quit_penalty:
+            quit = chosen & ended & ~pay & ~failed
+            reward = reward - self.quit_penalty * quit.to(reward.dtype)
         self.success = pay.clone()
         truncated = (self.steps >= self.max_steps) & ~terminated
         return TensorDict(

@@ -93,7 +93,14 @@ def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
         sketches = {t: sketches[t] for t in tasks}
     # a continuous world gets the sketch layer with a separate "stop" entry
     continuous = world.action_spec.dtype.is_floating_point
-    extra = {"quit_is_failure": bool(_get(cfg, "env.quit_is_failure", False))} if continuous else {}
+    extra = (
+        {
+            "quit_is_failure": bool(_get(cfg, "env.quit_is_failure", False)),
+            "quit_penalty": float(_get(cfg, "env.quit_penalty", 0.0)),
+        }
+        if continuous
+        else {}
+    )
     layer = ContinuousSketchEnv if continuous else SketchEnv
     return layer(
         world,

@@ -18,4 +18,5 @@ ctrl_cost: 0.0         # Ant-v5 uses 0.5
 upright_min: null      # cosine of the torso tilt below which the ant has fallen (0 = on its side); null = off
 alive_bonus: 0.0       # reward per simulated env step (Ant-v5's healthy reward)
 quit_is_failure: false # a sketch ended by STOP short of the goal pays the fall penalty too
+quit_penalty: 0.0      # subtracted when the agent's own STOP ends the sketch short of the goal
 fall_forfeits_progress: false # a fall also takes back the episode's progress reward (potential-based shaping)
