@@ -64,6 +64,7 @@ from __future__ import annotations
 import copy
 import importlib.resources
 import itertools
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -412,6 +413,12 @@ class CliffEnv(TaskWorld):
             the reset). The progress reward is then potential-based shaping that ends at 0 on
             a fall (Ng et al., 1999): a fall returns ``-fall_penalty`` however far the ant
             got, so diving forward and tipping over earns nothing.
+        center_cost: potential-based shaping towards the path's centre line: each env step
+            pays ``-center_cost`` times the change of the torso's distance to it (in tiles;
+            the centre line runs through the tile centres, turning at the corner tiles).
+            Drifting towards an edge costs at once what walking back refunds, so the
+            learner sees the edge before the fall; as potential-based shaping (Ng et al.,
+            1999) it leaves the best policy unchanged. 0 (default): off.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -452,6 +459,7 @@ class CliffEnv(TaskWorld):
         upright_min: float | None = None,
         alive_bonus: float = 0.0,
         fall_forfeits_progress: bool = False,
+        center_cost: float = 0.0,
     ) -> None:
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
@@ -477,6 +485,9 @@ class CliffEnv(TaskWorld):
         self.upright_min = None if upright_min is None else float(upright_min)
         self.alive_bonus = float(alive_bonus)
         self.fall_forfeits_progress = bool(fall_forfeits_progress)
+        self.center_cost = float(center_cost)
+        if not math.isfinite(self.center_cost) or self.center_cost < 0:
+            raise ValueError(f"center_cost={center_cost!r}: expected a finite number >= 0")
         self.tile_size = r.tile_size
         B, T, L = self.num_envs, r.max_tiles, r.max_sketch_len
         # the task table: one unit step per sketch position (0 past the sketch), sketch lengths
@@ -546,6 +557,27 @@ class CliffEnv(TaskWorld):
         match = (tiles == cell[:, None, :]).all(-1)
         index = torch.where(match.any(1), match.long().argmax(1), -1)
         return cell, offset, index
+
+    def _center_distance(self, rows: torch.Tensor) -> torch.Tensor:
+        """Distance (tiles) of the torso to the path's centre line in the tile under it: the
+        half-segments from the tile's entry edge to its centre and from there to its exit
+        edge (the start tile has no entry, the goal tile no exit: both run straight through).
+        Off the path: 0 (the fall ends the episode there)."""
+        _, offset, index = self._locate(rows)
+        k = index.clamp(min=0)
+        out = self.tile_dir[rows, k].double()  # towards tile k + 1 (the goal: the way in)
+        into = torch.where(
+            (k > 0)[:, None], self.tile_dir[rows, (k - 1).clamp(min=0)].double(), out
+        )
+
+        def to_segment(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+            ab = b - a
+            t = (((offset - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)
+            return (offset - a - t[:, None] * ab).norm(dim=-1)
+
+        zero = torch.zeros_like(offset)
+        dist = torch.minimum(to_segment(-0.5 * into, zero), to_segment(zero, 0.5 * out))
+        return torch.where(index >= 0, dist, torch.zeros_like(dist))
 
     def _update_progress(self, rows: torch.Tensor | None = None) -> torch.Tensor:
         """Recomputes the path coordinate (held off the path); returns its change."""
@@ -690,6 +722,9 @@ class CliffEnv(TaskWorld):
         a = a if rows is None else a[rows]
         ctrl = np.repeat(a.numpy()[:, None, :], self.frame_skip, axis=1)
         state0 = self._state if rows is None else self._state[rows.numpy()]
+        rows_t = torch.arange(self.num_envs) if rows is None else rows
+        if self.center_cost:
+            before = self._center_distance(rows_t)
         out = self._out[:n]
         self._pool.rollout(
             models, self._datas, state0, ctrl, control_spec=_CTRL, skip_checks=True,
@@ -699,8 +734,9 @@ class CliffEnv(TaskWorld):
             self._state[:] = out[:, -1]
         else:
             self._state[rows.numpy()] = out[:, -1]
-        rows_t = torch.arange(self.num_envs) if rows is None else rows
         reward = self.progress_reward * self._update_progress(rows_t)
+        if self.center_cost:
+            reward = reward - self.center_cost * (self._center_distance(rows_t) - before)
         if self.ctrl_cost:
             reward = reward - self.ctrl_cost * (a**2).sum(-1)
         self.step_reward[rows_t] = (reward + self.alive_bonus).float()

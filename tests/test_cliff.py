@@ -389,6 +389,51 @@ def test_a_negative_or_non_finite_quit_penalty_is_refused(bad: float):
         ContinuousSketchEnv(CliffEnv(batch_size=[1], seed=0), quit_penalty=bad)
 
 
+def test_the_distance_to_the_centre_line_turns_at_the_corner_tile():
+    world = CliffEnv(batch_size=[1], seed=0)
+    reset_task(world, world.task_names.index("path 17"), [2, 2, 1])  # east 2, north 2
+    assert world.tiles[0, :5].tolist() == [[0, 0], [1, 0], [2, 0], [2, 1], [2, 2]]
+    s = world.tile_size
+    expected = {
+        (0.0, 0.45): 0.15,  # start tile: the line runs straight through, east
+        (3.0, 0.6): 0.2,  # a straight tile
+        (6.0, 0.9): 0.0,  # corner tile (2, 0), on its way out north
+        (5.1, 0.0): 0.0,  # ... and on its way in from the west
+        (6.9, 0.0): 0.3,  # the corner's outer side
+        (5.1, -0.9): 0.3,
+        (6.6, 6.0): 0.2,  # the goal tile: straight through, north
+        (6.0, 9.6): 0.0,  # off the path
+    }
+    for (x, y), dist in expected.items():
+        teleport(world, (x, y))
+        got = world._center_distance(torch.arange(1)).item()
+        assert got == pytest.approx(dist, abs=1e-9), (x / s, y / s)
+
+
+def test_center_cost_charges_the_change_of_the_distance_to_the_centre_line():
+    worlds = [CliffEnv(batch_size=[1], seed=3, center_cost=c) for c in (0.0, 10.0)]
+    rewards, dists = [], []
+    for world in worlds:
+        td = reset_task(world, world.task_names.index("path 1"), [3, 1, 1])  # east, 4 tiles
+        teleport(world, (3.0, 0.6))
+        q = world.physics_state()["qpos"][:1]
+        world.set_physics_state(q, torch.tensor([[0.0, 2.0] + [0.0] * 12]), rows=[0])  # north
+        before = world._center_distance(torch.arange(1)).item()
+        td["action"] = torch.zeros(1, 8)
+        rewards.append(world.step(td)["next", "reward"].item())
+        dists.append((before, world._center_distance(torch.arange(1)).item()))
+    (before, after), (before_b, after_b) = dists
+    assert before == pytest.approx(0.2) and after > before + 0.01  # drifting to the edge
+    assert (before_b, after_b) == pytest.approx((before, after))  # the same physics
+    assert rewards[1] - rewards[0] == pytest.approx(-10.0 * (after - before), abs=1e-5)
+
+
+@pytest.mark.parametrize("bad", [-0.5, float("nan")])
+def test_a_negative_or_non_finite_center_cost_is_refused(bad: float):
+    with pytest.raises(ValueError, match="center_cost"):
+        CliffEnv(batch_size=[1], seed=0, center_cost=bad)
+
+
 # ---------------------------------------------------------------------------------- bad input
 def test_bad_actions_and_worlds_are_refused():
     world = CliffEnv(batch_size=[2], seed=0)

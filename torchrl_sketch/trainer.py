@@ -55,7 +55,8 @@ ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv, "clif
 # world options read from the env config when set (the other worlds take none of them)
 WORLD_OPTIONS: dict[str, tuple[str, ...]] = {
     "cliff": ("n_threads", "frame_skip", "progress_reward", "goal_bonus", "fall_penalty",
-              "fall_height", "ctrl_cost", "upright_min", "alive_bonus", "fall_forfeits_progress"),
+              "fall_height", "ctrl_cost", "upright_min", "alive_bonus", "fall_forfeits_progress",
+              "center_cost"),
     "craft": ("backend",),
 }  # fmt: skip
 AGENTS = ("modular",)

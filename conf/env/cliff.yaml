@@ -20,3 +20,4 @@ alive_bonus: 0.0       # reward per simulated env step (Ant-v5's healthy reward)
 quit_is_failure: false # a sketch ended by STOP short of the goal pays the fall penalty too
 quit_penalty: 0.0      # subtracted when the agent's own STOP ends the sketch short of the goal
 fall_forfeits_progress: false # a fall also takes back the episode's progress reward (potential-based shaping)
+center_cost: 0.0       # shaping towards the path's centre line: -center_cost x the change of the distance to it (tiles)
