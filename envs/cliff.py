@@ -562,13 +562,16 @@ class CliffEnv(TaskWorld):
         """Distance (tiles) of the torso to the path's centre line in the tile under it: the
         half-segments from the tile's entry edge to its centre and from there to its exit
         edge (the start tile has no entry, the goal tile no exit: both run straight through).
-        Off the path: 0 (the fall ends the episode there)."""
-        _, offset, index = self._locate(rows)
-        k = index.clamp(min=0)
+        Off the path, to the line of the tile at the held path coordinate, so that the
+        distance grows on over the edge instead of jumping."""
+        cell, offset, index = self._locate(rows)
+        held = self.progress[rows].round().long().clamp(min=0)
+        held = torch.minimum(held, self.n_tiles[rows] - 1)
+        k = torch.where(index >= 0, index, held)
+        offset = (cell - self.tiles[rows, k]).double() + offset
         out = self.tile_dir[rows, k].double()  # towards tile k + 1 (the goal: the way in)
-        into = torch.where(
-            (k > 0)[:, None], self.tile_dir[rows, (k - 1).clamp(min=0)].double(), out
-        )
+        prev = self.tile_dir[rows, (k - 1).clamp(min=0)].double()
+        into = torch.where((k > 0)[:, None], prev, out)
 
         def to_segment(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
             ab = b - a
@@ -576,8 +579,7 @@ class CliffEnv(TaskWorld):
             return (offset - a - t[:, None] * ab).norm(dim=-1)
 
         zero = torch.zeros_like(offset)
-        dist = torch.minimum(to_segment(-0.5 * into, zero), to_segment(zero, 0.5 * out))
-        return torch.where(index >= 0, dist, torch.zeros_like(dist))
+        return torch.minimum(to_segment(-0.5 * into, zero), to_segment(zero, 0.5 * out))
 
     def _update_progress(self, rows: torch.Tensor | None = None) -> torch.Tensor:
         """Recomputes the path coordinate (held off the path); returns its change."""

@@ -394,17 +394,18 @@ def test_the_distance_to_the_centre_line_turns_at_the_corner_tile():
     reset_task(world, world.task_names.index("path 17"), [2, 2, 1])  # east 2, north 2
     assert world.tiles[0, :5].tolist() == [[0, 0], [1, 0], [2, 0], [2, 1], [2, 2]]
     s = world.tile_size
-    expected = {
-        (0.0, 0.45): 0.15,  # start tile: the line runs straight through, east
-        (3.0, 0.6): 0.2,  # a straight tile
-        (6.0, 0.9): 0.0,  # corner tile (2, 0), on its way out north
-        (5.1, 0.0): 0.0,  # ... and on its way in from the west
-        (6.9, 0.0): 0.3,  # the corner's outer side
-        (5.1, -0.9): 0.3,
-        (6.6, 6.0): 0.2,  # the goal tile: straight through, north
-        (6.0, 9.6): 0.0,  # off the path
-    }
-    for (x, y), dist in expected.items():
+    expected = [
+        ((0.0, 0.45), 0.15),  # start tile: the line runs straight through, east
+        ((3.0, 0.6), 0.2),  # a straight tile
+        ((6.0, 0.9), 0.0),  # corner tile (2, 0), on its way out north
+        ((5.1, 0.0), 0.0),  # ... and on its way in from the west
+        ((6.9, 0.0), 0.3),  # the corner's outer side
+        ((5.1, -0.9), 0.3),
+        ((6.6, 6.0), 0.2),  # the goal tile: straight through, north
+        ((3.0, 0.6), 0.2),
+        ((3.0, 2.4), 0.8),  # off the path: from the line of the tile where progress is held
+    ]
+    for (x, y), dist in expected:
         teleport(world, (x, y))
         got = world._center_distance(torch.arange(1)).item()
         assert got == pytest.approx(dist, abs=1e-9), (x / s, y / s)
