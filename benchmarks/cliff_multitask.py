@@ -198,6 +198,10 @@ def main(argv: list[str] | None = None) -> dict:
     ).tolist()
     names = list(trainer.env.task_names)
     mean = sum(per_task) / len(per_task)
+    # the same policy under the other evaluation mode (sampled torques and STOPs, or their modes)
+    other = "mean" if trainer.eval_mode == "sample" else "sample"
+    other_per_task = evaluate(final_env, trainer.actor, args.eval_episodes, mode=other).tolist()
+    other_mean = sum(other_per_task) / len(other_per_task)
     trainer.history.append({"frames": trainer.frames, "episodes": trainer.episodes,
                             "completion": mean, "per_task": dict(zip(names, per_task))})  # fmt: skip
     ends = outcomes(
@@ -206,6 +210,10 @@ def main(argv: list[str] | None = None) -> dict:
     curve = out / "learning_curve_steps.png"
     plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
     print(format_table(names, per_task))
+    print(
+        f"evaluated with eval.mode={trainer.eval_mode}; with eval.mode={other}: mean completion "
+        f"{other_mean:.3f} (" + ", ".join(f"{v:.2f}" for v in other_per_task) + ")"
+    )
     print("how episodes end (fractions) and the share of the path walked:")
     print_outcomes(ends)
     print("learning curve (env steps: mean completion):")
@@ -220,6 +228,9 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
               "episodes": summary["episodes"], "frames": summary["frames"],
               "minutes": train_minutes, "fps": summary["fps"], "outcomes": ends,
+              "eval_mode": trainer.eval_mode,
+              "other_mode": {"mode": other, "mean": other_mean,
+                             "per_task": dict(zip(names, other_per_task))},
               "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
     print(

@@ -371,3 +371,29 @@ def test_cliff_benchmark_outcome_table_adds_up():
         print_outcomes(out)  # the printed table takes the same structure
     finally:
         torch.set_num_threads(threads)
+
+
+def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_path, capsys):
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from cliff_multitask import main
+
+    threads = torch.get_num_threads()
+    try:
+        result = main([
+            "--tasks", "path 0", "--minutes", "0.01", "--eval-episodes", "4", "--eval-envs", "4",
+            "--out", str(tmp_path), "threads=1", "env.n_threads=1", "env.n_envs=4",
+            "env.max_steps=20", "env.max_subtask_steps=10", "collector.frames_per_batch=64",
+            "eval.every=0", "checkpoint.every=0", "eval.mode=mean", "agent.hidden=[16]",
+            "agent.critic_hidden=[16]",
+        ])  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    out = capsys.readouterr().out
+    assert result["eval_mode"] == "mean" and result["other_mode"]["mode"] == "sample"
+    assert set(result["other_mode"]["per_task"]) == {"path 0"}
+    assert "with eval.mode=sample: mean completion" in out
+    assert out.strip().splitlines()[-1].startswith("cliff multitask: mean completion ")
+    assert (tmp_path / "path0" / "learning_curve_steps.png").stat().st_size > 0
+    assert (tmp_path / "path0" / "result.json").is_file()
