@@ -155,7 +155,13 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
     p.add_argument("--recipe", default="cliff")
-    p.add_argument("--minutes", type=float, default=10.0, help="training time budget")
+    p.add_argument(
+        "--minutes",
+        type=float,
+        default=10.0,
+        help="training time budget (with checkpoint.resume=PATH, the checkpoint's minutes count: "
+        "0 evaluates the checkpoint without training)",
+    )
     p.add_argument(
         "--target", type=float, default=None, help="stop once the periodic eval reaches it"
     )
@@ -191,7 +197,8 @@ def main(argv: list[str] | None = None) -> dict:
     trainer = Trainer(cfg, run_dir=out, progress=True)
     start = time.perf_counter()
     summary = trainer.train()
-    train_minutes = (time.perf_counter() - start) / 60
+    call_minutes = (time.perf_counter() - start) / 60
+    train_minutes = float(summary["minutes"])  # with checkpoint.resume: the resumed run's too
     final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
     per_task = evaluate(
         final_env, trainer.actor, args.eval_episodes, mode=trainer.eval_mode
@@ -221,7 +228,8 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  {h['frames']:>10,}: {h['completion']:.3f}")
     print(
         f"{summary['updates']} updates, {summary['episodes']:,} episodes, {summary['frames']:,} env "
-        f"steps in {train_minutes:.1f} min ({summary['fps']:,.0f} env steps/s end to end, "
+        f"steps in {train_minutes:.1f} min ({call_minutes:.1f} in this call; "
+        f"{summary['fps']:,.0f} env steps/s end to end, "
         f"evaluations included); final evaluation: {args.eval_episodes} episodes per path; "
         f"curve: {curve}"
     )

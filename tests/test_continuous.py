@@ -380,20 +380,26 @@ def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_p
     from cliff_multitask import main
 
     threads = torch.get_num_threads()
+    small = ["--tasks", "path 0", "--eval-episodes", "4", "--eval-envs", "4", "threads=1",
+             "env.n_threads=1", "env.n_envs=4", "env.max_steps=20", "env.max_subtask_steps=10",
+             "collector.frames_per_batch=64", "eval.every=0", "checkpoint.every=0",
+             "eval.mode=mean", "agent.hidden=[16]", "agent.critic_hidden=[16]"]  # fmt: skip
     try:
-        result = main([
-            "--tasks", "path 0", "--minutes", "0.01", "--eval-episodes", "4", "--eval-envs", "4",
-            "--out", str(tmp_path), "threads=1", "env.n_threads=1", "env.n_envs=4",
-            "env.max_steps=20", "env.max_subtask_steps=10", "collector.frames_per_batch=64",
-            "eval.every=0", "checkpoint.every=0", "eval.mode=mean", "agent.hidden=[16]",
-            "agent.critic_hidden=[16]",
-        ])  # fmt: skip
+        result = main(
+            ["--minutes", "0.01", "--out", str(tmp_path / "a"), *small, "checkpoint.every=1"]
+        )
+        ckpt = tmp_path / "a" / "path0" / "checkpoint.pt"
+        # --minutes 0 on a resumed run: no more training, the checkpoint's counters reported
+        again = main(["--minutes", "0", "--out", str(tmp_path / "b"), *small,
+                      f"checkpoint.resume={ckpt}"])  # fmt: skip
     finally:
         torch.set_num_threads(threads)
+    assert result["frames"] > 0 and again["frames"] == result["frames"]
+    assert again["minutes"] == pytest.approx(result["minutes"]) and result["minutes"] > 0
     out = capsys.readouterr().out
     assert result["eval_mode"] == "mean" and result["other_mode"]["mode"] == "sample"
     assert set(result["other_mode"]["per_task"]) == {"path 0"}
     assert "with eval.mode=sample: mean completion" in out
     assert out.strip().splitlines()[-1].startswith("cliff multitask: mean completion ")
-    assert (tmp_path / "path0" / "learning_curve_steps.png").stat().st_size > 0
-    assert (tmp_path / "path0" / "result.json").is_file()
+    assert (tmp_path / "a" / "path0" / "learning_curve_steps.png").stat().st_size > 0
+    assert (tmp_path / "b" / "path0" / "result.json").is_file()
