@@ -27,6 +27,11 @@ env:
   goal_bonus: 100.0
   fall_penalty: 0.0         # a fall forfeits the alive bonus still to come
   upright_min: 0.0          # an ant on its side does not get up again: that is a fall
+  quit_penalty: 50.0        # the ant's own STOP short of the goal: the sampled STOP head's small
+                            # chance per step adds up over a long last segment (42% of the 3-tile
+                            # paths' episodes ended by a chosen STOP without it, none with it)
+  center_cost: 0.0          # shaping towards the centre line; 60 (resumed at 8.78M steps) gave
+                            # 0.58-0.70 over the next 1M steps, no better than without
   # The earlier recipe paid progress only (5 per tile, no alive bonus, no control cost, goal
   # bonus 1): its ants learned to lunge onto a near tile and tip over, 0.30-0.39 on the
   # single-segment paths from 1M to 5.5M env steps (83-88% on 1-tile paths, 5-19% on 3-tile
@@ -62,11 +67,15 @@ loss:
   minibatches: 8
 optim:
   lr: 3.0e-4
-  max_grad_norm: 0.5
+  lr_final: 0.0             # decayed linearly over 14M env steps (the usual PPO schedule): at
+  anneal_frames: 14000000   # constant 3e-4 the evaluation hovered at 0.55-0.75 from 2.9M to 8.8M
+  max_grad_norm: 0.5        # steps; decaying from 7.27M on lifted it to 0.74-0.85
 collector:
   frames_per_batch: 2048    # 64 steps of each of the 32 ants per update
   max_episodes: null
 eval:
+  mode: mean                # the clipped mean torques and the likelier STOP choice, as MuJoCo
+                            # policies are usually evaluated (the benchmark also prints sampled)
   every: 50
   episodes_per_task: 16
   n_envs: 32
