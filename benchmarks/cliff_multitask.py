@@ -141,9 +141,9 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
 
 def print_outcomes(table: dict[str, dict]) -> None:
     cols = (*KINDS, "path walked")
-    print(f"{'path':<10}" + "".join(f"{c:>12}" for c in cols))
+    print(f"{'path':<10}" + "".join(f"{c:>14}" for c in cols))
     for name, row in table["paths"].items():
-        print(f"{name:<10}" + "".join(f"{row[c]:>12.3f}" for c in cols))
+        print(f"{name:<10}" + "".join(f"{row[c]:>14.3f}" for c in cols))
     print("goal reached by path length (tiles past the start tile):")
     print(
         "  "
