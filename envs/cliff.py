@@ -418,7 +418,8 @@ class CliffEnv(TaskWorld):
             the centre line runs through the tile centres, turning at the corner tiles).
             Drifting towards an edge costs at once what walking back refunds, so the
             learner sees the edge before the fall; as potential-based shaping (Ng et al.,
-            1999) it leaves the best policy unchanged. 0 (default): off.
+            1999; undiscounted, like the progress reward) a walk that ends back on the line
+            is paid nothing for it in total. 0 (default): off.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past

@@ -158,8 +158,8 @@ class ContinuousSketchEnv(SketchEnv):
         charged = failed | (ended & ~pay) if self.quit_is_failure else failed
         reward = world._reward(pay, charged) if hasattr(world, "_reward") else pay.float()
         if self.quit_penalty:
-            quit = chosen & ended & ~pay & ~failed
-            reward = reward - self.quit_penalty * quit.to(reward.dtype)
+            quits = chosen & ended & ~pay & ~failed
+            reward = reward - self.quit_penalty * quits.to(reward.dtype)
         self.success = pay.clone()
         truncated = (self.steps >= self.max_steps) & ~terminated
         return TensorDict(
