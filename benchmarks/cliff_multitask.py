@@ -77,9 +77,9 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
     ``"paths"``: per path, the fractions that reach the goal, tip over on the path (torso
     tilted past ``upright_min``), fall off it (torso below the tiles), end the sketch short of
     the goal by their own STOP ("quit") or by the STOP that ``max_subtask_steps`` forces
-    ("subtask limit"), and time out; and the mean share of the path walked. ``"lengths"``: per path length in
-    tiles past the start tile (all segments together), the episodes and the share that reach
-    the goal. One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`),
+    ("subtask limit"), and time out; and the mean share of the path walked. ``"lengths"``:
+    per path length in tiles past the start tile (all segments together), the episodes and
+    the share that reach the goal. One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`),
     ``episodes`` in all, tasks drawn uniformly; the world's state is read before the
     auto-reset. ``mode``: sampled actions or their mode (``eval.mode``).
     """
