@@ -79,9 +79,9 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
     the goal by their own STOP ("quit") or by the STOP that ``max_subtask_steps`` forces
     ("subtask limit"), and time out; and the mean share of the path walked. ``"lengths"``:
     per path length in tiles past the start tile (all segments together), the episodes and
-    the share that reach the goal. One episode per ant per round (as :func:`torchrl_sketch.trainer.evaluate`),
-    ``episodes`` in all, tasks drawn uniformly; the world's state is read before the
-    auto-reset. ``mode``: sampled actions or their mode (``eval.mode``).
+    the share that reach the goal. One episode per ant per round (as
+    :func:`torchrl_sketch.trainer.evaluate`), ``episodes`` in all, tasks drawn uniformly;
+    the world's state is read before the auto-reset. ``mode``: sampled actions or their mode (``eval.mode``).
     """
     import torch
     from torchrl.envs.utils import set_exploration_type
@@ -108,15 +108,13 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
                     fell = world._failed().reshape(-1) & ~won
                     low = world.physics_state()["qpos"][:, 2] < world.fall_height
                     timeout = nxt["truncated"].reshape(-1) & ~won & ~fell
-                    stopped = torch.where(
-                        forced.reshape(-1) & (data["stop"].reshape(-1) == 0), 4, 3
-                    )
-                    kind = torch.where(
-                        won,
-                        0,
-                        torch.where(fell, torch.where(low, 2, 1), torch.where(timeout, 5, stopped)),
-                    )
                     task = data["task"].reshape(-1)
+                    # the sketch ended short of the goal: a quit unless the limit forced STOP
+                    kind = torch.full_like(task, 3)
+                    kind[forced.reshape(-1) & (data["stop"].reshape(-1) == 0)] = 4
+                    kind[timeout] = 5
+                    kind[fell] = torch.where(low, 2, 1)[fell]
+                    kind[won] = 0
                     length = world.n_tiles - 1
                     share = world.progress.float() / length.clamp_min(1).float()
                     ones = torch.ones(int(done.sum()))
