@@ -10,7 +10,9 @@ Usage:
         [--target 0.8] [overrides ...]
 
 ``--tasks single`` trains on the four single-segment paths (north, east, south, west) only.
-Extra arguments are Hydra overrides (e.g. ``threads=1 env.n_threads=1 seed=1``). The last line
+Extra arguments are Hydra overrides (e.g. ``threads=1 env.n_threads=1 seed=1``);
+``checkpoint.init=PATH`` starts from another run's policy (a curriculum stage: the single-segment
+paths, then all of them), whose env steps and minutes then count in the totals. The last line
 reads ``cliff multitask: mean completion <M> after <S> env steps in <T> min``.
 """
 
@@ -52,7 +54,7 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = [h["frames"] for h in history]
+    x = [h.get("frames_total", h["frames"]) for h in history]
     for name in names:
         ax.plot(x, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
     ax.plot(x, [h["completion"] for h in history], "k-", lw=2.5, label="mean")
@@ -158,7 +160,7 @@ def main(argv: list[str] | None = None) -> dict:
         type=float,
         default=10.0,
         help="training time budget (with checkpoint.resume=PATH, the checkpoint's minutes count: "
-        "0 evaluates the checkpoint without training)",
+        "0 evaluates the checkpoint without training; a checkpoint.init run's do not)",
     )
     p.add_argument(
         "--target", type=float, default=None, help="stop once the periodic eval reaches it"
@@ -197,6 +199,12 @@ def main(argv: list[str] | None = None) -> dict:
     summary = trainer.train()
     call_minutes = (time.perf_counter() - start) / 60
     train_minutes = float(summary["minutes"])  # with checkpoint.resume: the resumed run's too
+    # with checkpoint.init: the warm start's env steps and minutes count (reported apart too)
+    warm = summary.get("warm_start") or {"frames": 0, "episodes": 0, "minutes": 0.0}
+    frames = summary["frames"] + warm["frames"]
+    total_minutes = train_minutes + warm["minutes"]
+    for h in trainer.history:
+        h["frames_total"] = h["frames"] + warm["frames"]
     final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
     per_task = evaluate(
         final_env, trainer.actor, args.eval_episodes, mode=trainer.eval_mode
@@ -207,8 +215,9 @@ def main(argv: list[str] | None = None) -> dict:
     other = "mean" if trainer.eval_mode == "sample" else "sample"
     other_per_task = evaluate(final_env, trainer.actor, args.eval_episodes, mode=other).tolist()
     other_mean = sum(other_per_task) / len(other_per_task)
-    trainer.history.append({"frames": trainer.frames, "episodes": trainer.episodes,
-                            "completion": mean, "per_task": dict(zip(names, per_task))})  # fmt: skip
+    trainer.history.append({"frames": trainer.frames, "frames_total": frames,
+                            "episodes": trainer.episodes, "completion": mean,
+                            "per_task": dict(zip(names, per_task))})  # fmt: skip
     ends = outcomes(
         final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2), trainer.eval_mode
     )
@@ -223,25 +232,32 @@ def main(argv: list[str] | None = None) -> dict:
     print_outcomes(ends)
     print("learning curve (env steps: mean completion):")
     for h in trainer.history:
-        print(f"  {h['frames']:>10,}: {h['completion']:.3f}")
+        print(f"  {h['frames_total']:>10,}: {h['completion']:.3f}")
+    if summary.get("warm_start"):
+        print(
+            f"warm start (checkpoint.init) from {warm['path']}: {warm['frames']:,} env steps, "
+            f"{warm['episodes']:,} episodes, {warm['minutes']:.1f} min (its paths: "
+            f"{', '.join(warm['tasks'])}); counted in the totals below"
+        )
     print(
-        f"{summary['updates']} updates, {summary['episodes']:,} episodes, {summary['frames']:,} env "
-        f"steps in {train_minutes:.1f} min ({call_minutes:.1f} in this call; "
+        f"{summary['updates']} updates, {summary['episodes'] + warm['episodes']:,} episodes, "
+        f"{frames:,} env steps in {total_minutes:.1f} min ({call_minutes:.1f} in this call; "
         f"{summary['fps']:,.0f} env steps/s end to end, "
         f"evaluations included); final evaluation: {args.eval_episodes} episodes per path; "
         f"curve: {curve}"
     )
     result = {"tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
-              "episodes": summary["episodes"], "frames": summary["frames"],
-              "minutes": train_minutes, "fps": summary["fps"], "outcomes": ends,
+              "episodes": summary["episodes"] + warm["episodes"], "frames": frames,
+              "minutes": total_minutes, "fps": summary["fps"], "outcomes": ends,
+              "warm_start": summary.get("warm_start"),
               "eval_mode": trainer.eval_mode,
               "other_mode": {"mode": other, "mean": other_mean,
                              "per_task": dict(zip(names, other_per_task))},
               "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
     print(
-        f"cliff multitask: mean completion {mean:.2f} after {summary['frames']} env steps in "
-        f"{train_minutes:.1f} min"
+        f"cliff multitask: mean completion {mean:.2f} after {frames} env steps in "
+        f"{total_minutes:.1f} min"
     )
     return result
 

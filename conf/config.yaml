@@ -15,7 +15,9 @@ seed: 0
 threads: null       # torch intra-op threads (null: torch's default, one per core)
 checkpoint:
   every: 100        # updates between checkpoints (0: none)
-  resume: null      # path of a checkpoint.pt to resume from
+  resume: null      # path of a checkpoint.pt to resume from (the same run, continued exactly)
+  init: null        # path of a checkpoint.pt to warm-start from: its policy and the critic of
+                    # the tasks both runs have; optimizer, curriculum and counters start fresh
 
 hydra:
   run:

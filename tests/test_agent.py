@@ -362,6 +362,26 @@ def test_checkpoint_mismatch_and_truncation(tmp_path):
     assert ok.updates == 1
 
 
+def test_warm_start_maps_the_linear_critic_by_task_name(tmp_path):
+    few = {"tasks": ["make plank", "get gem"]}
+    src = Trainer(small_cfg(env=few, collector={"max_updates": 1}), run_dir=tmp_path)
+    src.train()
+    dst = Trainer(small_cfg(checkpoint={"init": str(tmp_path / "checkpoint.pt")}))
+    assert dst.warm_start_info["tasks"] == ["make plank", "get gem"]
+    names = list(dst.env.task_names)
+    c_src, c_dst = src.critic.module, dst.critic.module
+    for i, name in enumerate(["make plank", "get gem"]):
+        j = names.index(name)
+        assert torch.equal(c_dst.weight[j], c_src.weight[i])
+        assert torch.equal(c_dst.bias[j], c_src.bias[i])
+    for a, b in zip(dst.policy.parameters(), src.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(CheckpointError, match="world='craft'"):
+        Trainer(
+            small_cfg(env={"name": "maze"}, checkpoint={"init": str(tmp_path / "checkpoint.pt")})
+        )
+
+
 def test_nan_loss_stops_naming_the_update_and_keeps_the_last_checkpoint(tmp_path):
     t = Trainer(small_cfg(collector={"max_updates": 6}, checkpoint={"every": 2}), run_dir=tmp_path)
     real = t.loss.forward

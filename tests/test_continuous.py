@@ -24,7 +24,7 @@ from torchrl_sketch.continuous import (
 )
 from torchrl_sketch.critic import make_critic
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
-from torchrl_sketch.trainer import Trainer, make_sketch_env
+from torchrl_sketch.trainer import CheckpointError, Trainer, make_sketch_env
 
 SYMBOLS = ["north", "east", "south", "west"]
 
@@ -278,6 +278,62 @@ def test_trainer_two_updates_on_cliff(tmp_path):
         assert set(row["per_task"]) == {"path 0", "path 4"} and 0 <= row["completion"] <= 1
         resumed = Trainer(cliff_cfg(checkpoint={"resume": str(tmp_path / "checkpoint.pt")}))
         assert resumed.updates == 2 and torch.equal(resumed.policy.norm.mean, t.policy.norm.mean)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_warm_start_takes_the_policy_and_the_critic_of_the_shared_tasks(tmp_path):
+    threads = torch.get_num_threads()
+    try:
+        per_step = {"hidden": [16], "critic_hidden": [16], "critic_per_step": True}
+        src = Trainer(
+            cliff_cfg(agent=per_step, collector={"max_updates": 1}, checkpoint={"every": 1}),
+            run_dir=tmp_path / "src",
+        )
+        src.train()
+        ckpt = str(tmp_path / "src" / "checkpoint.pt")
+        tasks = {"tasks": ["path 4", "path 1", "path 5"]}  # path 5: 3 segments, path 4: 2
+        fresh = Trainer(cliff_cfg(env=tasks, agent=per_step))
+        dst = Trainer(cliff_cfg(env=tasks, agent=per_step, checkpoint={"init": ckpt}))
+        info = dst.warm_start_info
+        assert info["tasks"] == ["path 4"] and info["frames"] == 32 and info["path"] == ckpt
+        assert dst.updates == dst.frames == 0 and dst.curriculum.l_max == 1
+        for a, b in zip(dst.policy.parameters(), src.policy.parameters()):
+            assert torch.equal(a, b)
+        assert torch.equal(dst.policy.norm.mean, src.policy.norm.mean)
+        w_src, w_dst = src.critic.module.net[-1].weight, dst.critic.module.net[-1].weight
+        assert w_src.shape == (2 * 2, 16) and w_dst.shape == (3 * 3, 16)
+        for step in range(3):  # path 4 is task 1 of 2 there, task 0 of 3 here
+            assert torch.equal(w_dst[step], w_src[2 + min(step, 1)])
+        assert torch.equal(w_dst[3:], fresh.critic.module.net[-1].weight[3:])  # the new tasks'
+        assert torch.equal(dst.critic.module.net[0].weight, src.critic.module.net[0].weight)
+        # the run goes on from there, and its own checkpoints keep where it started
+        run = Trainer(
+            cliff_cfg(env=tasks, agent=per_step, collector={"max_updates": 1},
+                      checkpoint={"init": ckpt, "every": 1}),
+            run_dir=tmp_path / "dst",
+        )  # fmt: skip
+        assert run.train()["warm_start"]["frames"] == 32
+        again = Trainer(
+            cliff_cfg(env=tasks, agent=per_step,
+                      checkpoint={"resume": str(tmp_path / "dst" / "checkpoint.pt")})
+        )  # fmt: skip
+        assert again.updates == 1 and again.warm_start_info == run.warm_start_info
+        # a chain of warm starts adds up
+        chained = Trainer(
+            cliff_cfg(agent=per_step, checkpoint={"init": str(tmp_path / "dst" / "checkpoint.pt")})
+        )
+        assert chained.warm_start_info["frames"] == 64 and chained.warm_start_info["tasks"] == [
+            "path 4"
+        ]
+        with pytest.raises(CheckpointError, match="policy does not fit"):
+            Trainer(cliff_cfg(agent={"hidden": [8]}, checkpoint={"init": ckpt}))
+        with pytest.raises(CheckpointError, match="critic parameter net.0.weight has shape"):
+            Trainer(cliff_cfg(agent={**per_step, "critic_hidden": [8]}, checkpoint={"init": ckpt}))
+        with pytest.raises(ValueError, match="give one"):
+            Trainer(cliff_cfg(checkpoint={"init": ckpt, "resume": ckpt}))
+        with pytest.raises(CheckpointError, match="does not exist"):
+            Trainer(cliff_cfg(checkpoint={"init": str(tmp_path / "nope.pt")}))
     finally:
         torch.set_num_threads(threads)
 

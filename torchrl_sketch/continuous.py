@@ -525,6 +525,12 @@ class TaskMLPCritic(nn.Module):
             self.first_weight = nn.Parameter(first.weight.detach().t().contiguous())
             self.first_bias = nn.Parameter(first.bias.detach().clone())
         self.net = nn.Sequential(*layers)
+        self.per_task = variant == "task+state"
+
+    def value_rows(self) -> list[str]:
+        """Names of the parameters with one row per value function (the output layer's)."""
+        last = len(self.net) - 1
+        return [f"net.{last}.weight", f"net.{last}.bias"]
 
     def forward(
         self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None

@@ -90,6 +90,10 @@ class TaskCritic(nn.Module):
         self.weight = nn.Parameter(torch.zeros(rows, in_dim if self.reads_state else 0))
         self.bias = nn.Parameter(torch.zeros(rows))
 
+    def value_rows(self) -> list[str]:
+        """Names of the parameters with one row per value function (:func:`value_group`)."""
+        return ["weight", "bias"]
+
     def forward(
         self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
     ) -> torch.Tensor:

@@ -323,9 +323,17 @@ class Trainer:
             total_frames=-1,
             auto_register_policy_transforms=False,
         )
-        resume = _get(cfg, "checkpoint.resume")
+        self.warm_start_info: dict[str, Any] | None = None
+        resume, init = _get(cfg, "checkpoint.resume"), _get(cfg, "checkpoint.init")
+        if resume and init:
+            raise ValueError(
+                f"checkpoint.resume={resume!r} and checkpoint.init={init!r}: give one (resume "
+                "continues a run exactly, init starts a new one from another run's weights)"
+            )
         if resume:
             self.load_checkpoint(resume)
+        if init:
+            self.warm_start(init)
 
     # ------------------------------------------------------------------ logging
     def _make_logger(self):
@@ -494,6 +502,7 @@ class Trainer:
             "completion": completion,
             "fps": self.frames / max(self.elapsed, 1e-9),
             "history": self.history,
+            "warm_start": self.warm_start_info,
         }
 
     # ------------------------------------------------------------------ plots
@@ -549,6 +558,7 @@ class Trainer:
                 "elapsed": self.elapsed,
             },  # fmt: skip
             "history": self.history,
+            "warm_start": self.warm_start_info,
         }
 
     def save_checkpoint(self, path: str | Path) -> Path:
@@ -561,9 +571,8 @@ class Trainer:
         self.last_good = path
         return path
 
-    def load_checkpoint(self, path: str | Path) -> None:
-        """Resumes from ``path`` (``weights_only``); raises :class:`CheckpointError` if it does not fit."""
-        path = Path(path)
+    def _read_checkpoint(self, path: Path, keys: tuple[str, ...]) -> dict[str, Any]:
+        """The checkpoint at ``path``, checked to agree with this run on ``keys``."""
         if not path.is_file():
             raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
         try:
@@ -575,11 +584,51 @@ class Trainer:
         if not isinstance(state, dict) or "format_version" not in state:
             raise CheckpointError(f"{str(path)!r} is not a torchrl-sketch checkpoint")
         mine = self._identity()
-        for key in ("format_version", "world", "symbols", "task_names"):
+        for key in keys:
             if state.get(key) != mine[key]:
                 raise CheckpointError(
                     f"checkpoint {str(path)!r} has {key}={state.get(key)!r}, this run has {mine[key]!r}"
                 )
+        return state
+
+    def warm_start(self, path: str | Path) -> dict[str, Any]:
+        """Starts this run from another run's weights (``checkpoint.init``): the policy (every
+        subpolicy and the observation statistics) and, for each task both runs have (by name),
+        its critic's value functions; the other tasks' value functions, the optimizer, the
+        curriculum and the counters start fresh. The checkpoint must be of the same world, with
+        the same symbols and agent architecture; its tasks may differ (a curriculum stage on
+        some of the paths, then all of them). Returns what was taken (also kept in the summary
+        and in this run's checkpoints): the source's env steps, episodes and minutes."""
+        path = Path(path)
+        state = self._read_checkpoint(path, ("format_version", "world", "symbols"))
+        try:
+            self.policy.load_state_dict(state["policy"])
+        except RuntimeError as err:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r}: its policy does not fit this run's agent "
+                f"(agent.hidden, agent.activation, ... must be the same): {err}"
+            ) from err
+        shared = transfer_critic(
+            self.critic.module,
+            state["critic"],
+            list(state["task_names"]),
+            list(self.env.task_names),
+        )
+        c = state["counters"]
+        before = state.get("warm_start") or {"frames": 0, "episodes": 0, "minutes": 0.0}
+        self.warm_start_info = {
+            "path": str(path),
+            "tasks": shared,
+            "frames": int(c["frames"]) + int(before["frames"]),
+            "episodes": int(c["episodes"]) + int(before["episodes"]),
+            "minutes": c["elapsed"] / 60 + float(before["minutes"]),
+        }
+        return self.warm_start_info
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        """Resumes from ``path`` (``weights_only``); raises :class:`CheckpointError` if it does not fit."""
+        path = Path(path)
+        state = self._read_checkpoint(path, ("format_version", "world", "symbols", "task_names"))
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
         self.optim.load_state_dict(state["optim"])
@@ -594,7 +643,56 @@ class Trainer:
             c["elapsed"],
         )
         self.history = list(state.get("history", []))
+        self.warm_start_info = state.get("warm_start")
         self.last_good = path
+
+
+def transfer_critic(
+    critic: nn.Module, state: Mapping[str, torch.Tensor], src_tasks: list[str], dst_tasks: list[str]
+) -> list[str]:
+    """Loads a critic's ``state`` (a ``TensorDictModule``'s, keys ``module.*``, trained on
+    ``src_tasks``) into ``critic`` (a :class:`TaskCritic` or :class:`TaskMLPCritic` for
+    ``dst_tasks``): the shared parameters as they are, and the value functions (the rows of its
+    :meth:`value_rows` parameters) of each task both lists name. Sketch positions the source
+    had no copy for take its last one (the copy those positions used there). Returns the tasks
+    taken; raises :class:`CheckpointError` on a mismatch of the shared parts."""
+    src = {k.removeprefix("module."): v for k, v in state.items()}
+    mine = critic.state_dict()
+    rows = set(critic.value_rows())
+    if set(src) != set(mine):
+        raise CheckpointError(
+            f"critic parameters {sorted(src)} do not match this run's {sorted(mine)} "
+            "(agent.critic, agent.critic_hidden must be the same)"
+        )
+    for k, v in mine.items():
+        if k not in rows and src[k].shape != v.shape:
+            raise CheckpointError(
+                f"critic parameter {k} has shape {tuple(src[k].shape)}, this run's "
+                f"{tuple(v.shape)} (agent.critic_hidden must be the same)"
+            )
+    per_task = critic.per_task
+    groups_src = len(src_tasks) if per_task else 1
+    n_dst = critic.n_steps
+    row_key = critic.value_rows()[-1]
+    if src[row_key].shape[0] % groups_src:
+        raise CheckpointError(
+            f"critic {row_key} has {src[row_key].shape[0]} rows: not a multiple of the "
+            f"checkpoint's {groups_src} task value functions"
+        )
+    n_src = src[row_key].shape[0] // groups_src
+    if per_task:
+        pairs = [(src_tasks.index(t), j) for j, t in enumerate(dst_tasks) if t in src_tasks]
+    else:
+        pairs = [(0, 0)]
+    with torch.no_grad():
+        for k, v in mine.items():
+            if k not in rows:
+                v.copy_(src[k])
+                continue
+            for i, j in pairs:
+                for step in range(n_dst):
+                    v[j * n_dst + step] = src[k][i * n_src + min(step, n_src - 1)]
+    return [dst_tasks[j] for _, j in pairs] if per_task else list(dst_tasks)
 
 
 def finite(x: float) -> bool:
