@@ -448,11 +448,25 @@ def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_p
         # --minutes 0 on a resumed run: no more training, the checkpoint's counters reported
         again = main(["--minutes", "0", "--out", str(tmp_path / "b"), *small,
                       f"checkpoint.resume={ckpt}"])  # fmt: skip
+        out = capsys.readouterr().out
+        # a warm start on other paths: its env steps and minutes count in the totals
+        small[1] = "path 0,path 4"
+        warm = main(["--minutes", "0.01", "--out", str(tmp_path / "c"), *small,
+                     f"checkpoint.init={ckpt}"])  # fmt: skip
+        warm_out = capsys.readouterr().out
     finally:
         torch.set_num_threads(threads)
+    assert warm["warm_start"]["frames"] == result["frames"]
+    assert warm["warm_start"]["tasks"] == ["path 0"] and warm["frames"] > result["frames"]
+    assert warm["minutes"] > warm["warm_start"]["minutes"] == pytest.approx(result["minutes"])
+    assert f"warm start (checkpoint.init) from {ckpt}: {result['frames']:,} env steps" in warm_out
+    assert warm["history"][-1]["frames_total"] == warm["frames"]
+    last = warm_out.strip().splitlines()[-1]
+    assert last.startswith(
+        f"cliff multitask: mean completion {warm['mean']:.2f} after {warm['frames']} "
+    )
     assert result["frames"] > 0 and again["frames"] == result["frames"]
     assert again["minutes"] == pytest.approx(result["minutes"]) and result["minutes"] > 0
-    out = capsys.readouterr().out
     assert result["eval_mode"] == "mean" and result["other_mode"]["mode"] == "sample"
     assert set(result["other_mode"]["per_task"]) == {"path 0"}
     assert "with eval.mode=sample: mean completion" in out
