@@ -69,7 +69,9 @@ optim:
   lr: 3.0e-4
   lr_final: 0.0             # decayed linearly over 14M env steps (the usual PPO schedule): at
   anneal_frames: 14000000   # constant 3e-4 the evaluation hovered at 0.55-0.75 from 2.9M to 8.8M
-  max_grad_norm: 0.5        # steps; decaying from 7.27M on lifted it to 0.74-0.85
+  max_grad_norm: 0.5        # steps; decaying from 7.27M on lifted it to 0.74-0.85. This recipe
+                            # from scratch: 0.98 on the single-segment paths after 13.5M steps
+                            # (150 min at 1 thread; sampled 0.96), >= 0.8 from 6.76M on
 collector:
   frames_per_batch: 2048    # 64 steps of each of the 32 ants per update
   max_episodes: null
