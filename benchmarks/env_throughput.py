@@ -285,7 +285,7 @@ def cliff_main(args) -> None:
         headline = (b, world, loop)
     b, world, loop = headline
     print(
-        f"cliff: {world:,.0f} env steps/s at batch {b}, {world / loop:.1f}x the single-threaded loop"
+        f"cliff: {world:,.0f} env steps/s at batch {b}, {world / loop:.2f}x the single-threaded loop"
     )
 
 

@@ -536,6 +536,8 @@ def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
     assert "best of 1 interleaved rounds" in lines[2]
     assert lines[-1].startswith("cliff: ") and " env steps/s at batch 2, " in lines[-1]
     assert lines[-1].endswith("x the single-threaded loop")
+    ratio = lines[-1].split(", ")[-1].split("x ")[0]
+    assert len(ratio.split(".")[1]) == 2  # two decimals: 1.95 does not read as 2.0
 
 
 def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
