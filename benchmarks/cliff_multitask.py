@@ -54,7 +54,7 @@ def plot_curve(history: list[dict], names: list[str], path: Path, title: str) ->
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = [h.get("frames_total", h["frames"]) for h in history]
+    x = [h["frames_total"] for h in history]  # env steps, a warm start's included
     for name in names:
         ax.plot(x, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
     ax.plot(x, [h["completion"] for h in history], "k-", lw=2.5, label="mean")

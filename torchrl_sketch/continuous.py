@@ -545,7 +545,7 @@ class TaskMLPCritic(nn.Module):
             out = self.net(pre + self.first_bias)
         else:
             out = self.net(self.norm(x))
-        g = value_group(task, sketch_step, self.variant == "task+state", self.n_steps)
+        g = value_group(task, sketch_step, self.per_task, self.n_steps)
         if out.shape[1] > 1:
             out = out.gather(1, g[:, None])
         return out.reshape(*batch, 1)

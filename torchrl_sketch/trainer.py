@@ -31,7 +31,7 @@ from torchrl_sketch.continuous import (
     make_continuous_agent,
     make_mlp_critic,
 )
-from torchrl_sketch.critic import critic_steps, make_critic
+from torchrl_sketch.critic import critic_steps, make_critic, value_group
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
 from torchrl_sketch.loss import SketchActorCriticLoss
@@ -684,14 +684,18 @@ def transfer_critic(
         pairs = [(src_tasks.index(t), j) for j, t in enumerate(dst_tasks) if t in src_tasks]
     else:
         pairs = [(0, 0)]
+    # each shared task's value functions, one per sketch position of this run, indexed as the
+    # critics index them (value_group: positions past a critic's copies use its last one)
+    i, j = torch.tensor(pairs, dtype=torch.long).reshape(-1, 2).repeat_interleave(n_dst, 0).T
+    step = torch.arange(n_dst).repeat(len(pairs))
+    src_rows = value_group(i, step, per_task, n_src)
+    dst_rows = value_group(j, step, per_task, n_dst)
     with torch.no_grad():
         for k, v in mine.items():
-            if k not in rows:
+            if k in rows:
+                v[dst_rows] = src[k][src_rows]
+            else:
                 v.copy_(src[k])
-                continue
-            for i, j in pairs:
-                for step in range(n_dst):
-                    v[j * n_dst + step] = src[k][i * n_src + min(step, n_src - 1)]
     return [dst_tasks[j] for _, j in pairs] if per_task else list(dst_tasks)
 
 
