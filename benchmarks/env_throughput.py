@@ -10,7 +10,7 @@ Usage:
 
 The last line reads ``craft: <N> steps/s at batch 4096, <R>x the scalar reference``.
 ``--env cliff`` compares the MuJoCo world with a single-threaded Python loop of ``mj_step``
-over the same models, and ends ``cliff: <N> env steps/s at batch <B>, <R>x the
+over the same model and paths, and ends ``cliff: <N> env steps/s at batch <B>, <R>x the
 single-threaded loop`` (``--rounds``: best of how many interleaved rounds).
 """
 
@@ -214,29 +214,31 @@ def cliff_loop_rate(
 def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> float:
     """The single-threaded reference: a Python loop of ``mj_step`` per env per physics step.
 
-    Same models (with their paths), frame skip and random torques as ``world``; fallen ants
-    are put back on their start tile (no observations are computed, which favours the
-    reference). Timed after the same ``warmup`` env steps as :func:`cliff_loop_rate`.
+    Same model, paths (each env's ``MjData`` holds its tiles' mocap positions), frame skip
+    and random torques as ``world``; fallen ants are put back where they started (no
+    observations are computed, which favours the reference). Timed after the same ``warmup``
+    env steps as :func:`cliff_loop_rate`.
     """
     import mujoco
 
-    B, fs = world.num_envs, world.frame_skip
-    models = world._models
-    datas = [mujoco.MjData(m) for m in models]
-    for m, d in zip(models, datas):
-        mujoco.mj_resetData(m, d)
+    B, fs, m = world.num_envs, world.frame_skip, world.model
+    datas = [mujoco.MjData(m) for _ in range(B)]
+    q0, v0 = world.physics_state()["qpos"].numpy(), world.physics_state()["qvel"].numpy()
+    for d, tiles, q, v in zip(datas, world.tile_positions(), q0, v0):
+        d.mocap_pos[:] = tiles
+        d.qpos[:], d.qvel[:] = q, v
     rng = torch.Generator().manual_seed(0)
     torques = (torch.rand(64, B, 8, generator=rng) * 2 - 1).double().numpy()
 
     def env_step(k: int) -> None:
         ctrl = torques[k % 64]
         for i in range(B):
-            m, d = models[i], datas[i]
+            d = datas[i]
             d.ctrl[:] = ctrl[i]
             for _ in range(fs):
                 mujoco.mj_step(m, d)
             if d.qpos[2] < world.fall_height:
-                mujoco.mj_resetData(m, d)
+                d.qpos[:], d.qvel[:] = q0[i], v0[i]
 
     steps, elapsed, _ = time_after_warmup(env_step, seconds, warmup)
     return steps * B / elapsed

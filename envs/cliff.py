@@ -15,19 +15,22 @@ tile grid has its centre at ``(i, j) * tile_size``, its top face at ``z = 0``; t
 symbol; at each reset every segment gets a length drawn uniformly from ``segment_length``
 (1..3 tiles by default), so paths have 2 to 10 tiles. The last tile is the goal.
 
-*Design.* Every env owns a copy of one compiled ``MjModel`` that holds a fixed, maximal set of
-``1 + L_max * max_len`` tile geoms (box geoms of equal size in the world body); a reset only
-moves that env's tiles (``geom_pos``) to its new path and parks the unused ones far away. Equal
-sizes keep every copy's collision data (bounding radii, AABBs) valid, and equal size signatures
-let ``mujoco.rollout`` step all the models in one C call. The collision midphase is disabled
-(``<flag midphase="disable"/>``): its per-body bounding-volume tree is built at compile time
-from the parked positions and would cull the moved tiles (the ant would fall through them);
-the broadphase alone handles a dozen static boxes. The model's ``statistic`` extent is fixed
-likewise, or the parked tiles would push the camera's clip planes out of reach.
+*Design.* One compiled ``MjModel`` serves every env. It holds a fixed, maximal set of
+``1 + L_max * max_len`` tiles, each a box geom of its own mocap body: an env's tile positions
+are its mocap positions (``mjSTATE_MOCAP_POS``), handed to ``mujoco.rollout`` with the torques
+as part of each step's control, and a reset only rewrites that env's row of them (the unused
+tiles are parked far away). The tiles collide with the ant's geoms and never with each other
+(``contype="0"``). An earlier design gave every env its own model copy with the tiles as
+geoms of the world body (moved at resets) and had to disable the collision midphase; one
+body per tile instead gives each tile its own bounding box in the broadphase, so only the
+tiles under the ant reach the narrowphase. Same trajectories (to 1e-12), and by MuJoCo's
+timers 52 instead of 73 µs per physics step (narrowphase 4.5 instead of 20.5 µs); one model
+for all envs also keeps its arrays in cache. The model's ``statistic`` extent is fixed, or
+the parked tiles would push the camera's clip planes out of reach.
 
 **Physics.** ``mujoco.rollout.Rollout`` with a persistent thread pool (``n_threads``, default:
 every core this process may use) steps the active envs for ``frame_skip`` physics steps in C,
-outside the GIL; no Python loop runs per env or per physics step. The full physics state
+outside the GIL, all with the one model; no Python loop runs per env or per physics step. The full physics state
 (``mjSTATE_FULLPHYSICS``) of every env is one float64 array. Rollouts start each env step with
 a zero solver warm start (``mujoco.rollout``'s rule), which makes every step a pure function
 of the state and the action, whatever the threading.
@@ -91,16 +94,16 @@ PARK = 1.0e4  # unused tiles sit here, far from every path
 MAX_OVERLAP_CHECKS = 1_000_000  # segment-length combinations checked per sketch
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+# each step's control: the torques, then every tile's position (the env's mocap positions)
+_CONTROL = _CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS.value
 
 # Gymnasium Ant-v5's ant.xml with the floor replaced by the tile set (inserted at TILES) and
-# the textures dropped (an env keeps one model copy per row; the 0.5 MB cube texture would
-# dominate it). Bodies, joints, actuators and options are unchanged.
+# the textures dropped (the 0.5 MB cube texture only shows in renders). Bodies, joints,
+# actuators and options are unchanged.
 _ANT_XML = """\
 <mujoco model="cliff_ant">
   <compiler angle="degree" coordinate="local" inertiafromgeom="true"/>
-  <option integrator="RK4" timestep="0.01">
-    <flag midphase="disable"/>
-  </option>
+  <option integrator="RK4" timestep="0.01"/>
   <visual>
     <global offwidth="1280" offheight="1280"/>
     <quality shadowsize="2048"/>
@@ -184,12 +187,14 @@ GOAL_RGBA = (0.9, 0.75, 0.2, 1.0)
 
 
 def ant_mjcf(n_tiles: int, tile_size: float) -> str:
-    """MJCF of the ant above ``n_tiles`` tile geoms ``tile_0..`` (all parked; resets place them)."""
+    """MJCF of the ant above ``n_tiles`` tiles: mocap bodies ``tile_0..``, each holding one box
+    geom of the same name (all parked; an env's mocap positions place them on its path)."""
     h = tile_size / 2
     tiles = "\n".join(
-        f'    <geom name="tile_{i}" type="box" size="{h} {h} {TILE_THICKNESS / 2}" '
-        f'pos="{PARK + 4 * tile_size * i} {PARK} {-TILE_THICKNESS / 2}" contype="1" '
-        f'conaffinity="1" rgba="{" ".join(map(str, TILE_RGBA))}"/>'
+        f'    <body name="tile_{i}" mocap="true" pos="{PARK + 4 * tile_size * i} {PARK} '
+        f'{-TILE_THICKNESS / 2}"><geom name="tile_{i}" type="box" '
+        f'size="{h} {h} {TILE_THICKNESS / 2}" contype="0" conaffinity="1" '
+        f'rgba="{" ".join(map(str, TILE_RGBA))}"/></body>'
         for i in range(n_tiles)
     )
     # the parked tiles would blow up the model's extent (and with it the camera's clip planes)
@@ -497,12 +502,17 @@ class CliffEnv(TaskWorld):
             steps[i, : len(t.sketch)] = torch.tensor([r.directions[s] for s in t.sketch])
         self._task_steps = steps
         self._task_len = torch.tensor([len(t.sketch) for t in r.tasks])
-        # MuJoCo: one compiled model, one copy per env (only tile positions differ)
+        # MuJoCo: one compiled model for every env (their tiles are their mocap positions)
         self.model = mujoco.MjModel.from_xml_string(ant_mjcf(T, r.tile_size))
         m = self.model
         self._tile0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "tile_0")
-        self._parked = m.geom_pos[self._tile0 : self._tile0 + T].copy()
-        self._models = [copy.copy(m) for _ in range(B)]
+        if m.nmocap != T or mujoco.mj_stateSize(m, _CONTROL) != N_MOTORS + 3 * T:
+            raise RuntimeError(f"cliff MJCF has {m.nmocap} mocap tiles, expected {T}")
+        self._parked = m.body_pos[m.geom_bodyid[self._tile0 : self._tile0 + T]].copy()
+        # per env and physics step: torques (written each step), tile positions (at resets)
+        self._control = np.zeros((B, self.frame_skip, N_MOTORS + 3 * T))
+        self._control[:, :, N_MOTORS:] = self._parked.reshape(-1)
+        self._model_list = [m] * B  # rollout with skip_checks takes one model per env
         self._datas = [mujoco.MjData(m) for _ in range(n_threads)]
         self._pool = mujoco.rollout.Rollout(nthread=0 if n_threads == 1 else n_threads)
         self.nq, self.nv = m.nq, m.nv
@@ -527,8 +537,6 @@ class CliffEnv(TaskWorld):
         self.start_progress = torch.zeros(B, dtype=torch.float64)  # path coordinate at reset
         self.tile_index = torch.zeros(B, dtype=torch.long)  # -1 while off the path
         self.step_reward = torch.zeros(B)
-        o = torch.arange(WINDOW) - WINDOW // 2
-        self._window = torch.stack(torch.meshgrid(o, o, indexing="ij"), -1).reshape(-1, 2)
         self.obs_dim = (self.nq - 2) + self.nv + 2 + 2 + WINDOW * WINDOW
         self._renderer = None
         self._make_specs()
@@ -595,18 +603,20 @@ class CliffEnv(TaskWorld):
         self.tile_index[rows] = index
         return delta
 
+    def tile_positions(self, rows: torch.Tensor | None = None) -> np.ndarray:
+        """Mocap positions (metres) of the tiles of ``rows`` (default: all), ``(n, T, 3)``:
+        the path's tiles in path order, then the unused ones, parked far away."""
+        rows = torch.arange(self.num_envs) if rows is None else rows
+        return self._control[rows.numpy(), 0, N_MOTORS:].reshape(rows.numel(), -1, 3)
+
     def _place_tiles(self, rows: torch.Tensor) -> None:
-        """Moves the tile geoms of each row's model to its path (a short loop over reset rows)."""
-        T, t0 = self.rules.max_tiles, self._tile0
+        """Moves the tiles of ``rows`` to their paths: their mocap positions in the control."""
+        T = self.rules.max_tiles
         pos = self.tiles[rows].double() * self.tile_size
         valid = torch.arange(T)[None, :] < self.n_tiles[rows][:, None]
         pos = torch.cat([pos, torch.full((*pos.shape[:2], 1), -TILE_THICKNESS / 2)], -1).numpy()
-        for r_, p, v, n in zip(rows.tolist(), pos, valid.numpy(), self.n_tiles[rows].tolist()):
-            m = self._models[r_]
-            m.geom_pos[t0 : t0 + T] = np.where(v[:, None], p, self._parked)
-            m.geom_rgba[t0 : t0 + T] = TILE_RGBA
-            m.geom_rgba[t0] = START_RGBA
-            m.geom_rgba[t0 + n - 1] = GOAL_RGBA
+        pos = np.where(valid.numpy()[..., None], pos, self._parked)
+        self._control[rows.numpy(), :, N_MOTORS:] = pos.reshape(rows.numel(), 1, 3 * T)
 
     def _build_paths(
         self, task: torch.Tensor, lengths: torch.Tensor
@@ -713,24 +723,25 @@ class CliffEnv(TaskWorld):
         """``frame_skip`` physics steps of the active rows with torques ``action`` (B, 8)."""
         self.step_reward.zero_()
         if active is None:
-            rows, models, n = None, self._models, self.num_envs
+            rows, n = None, self.num_envs
         else:
             rows = active.cpu().nonzero().squeeze(-1)
             n = rows.numel()
             if n == 0:
                 return
-            models = [self._models[i] for i in rows.tolist()] if n < self.num_envs else self._models
             rows = None if n == self.num_envs else rows
         a = action.detach().cpu().double()
+        self._control[:, :, :N_MOTORS] = a.numpy()[:, None]
         a = a if rows is None else a[rows]
-        ctrl = np.repeat(a.numpy()[:, None, :], self.frame_skip, axis=1)
+        control = self._control if rows is None else self._control[rows.numpy()]
         state0 = self._state if rows is None else self._state[rows.numpy()]
         rows_t = torch.arange(self.num_envs) if rows is None else rows
         if self.center_cost:
             before = self._center_distance(rows_t)
         out = self._out[:n]
         self._pool.rollout(
-            models, self._datas, state0, ctrl, control_spec=_CTRL, skip_checks=True,
+            self._model_list[:n], self._datas, state0, control, control_spec=_CONTROL,
+            skip_checks=True,
             nstep=self.frame_skip, state=out,
         )  # fmt: skip
         if rows is None:
@@ -778,8 +789,13 @@ class CliffEnv(TaskWorld):
         w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
         yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
         tiles = self.tiles if rows is None else self.tiles[rows]
-        around = cell[:, None, :] + self._window  # (n, 25, 2)
-        window = (around[:, :, None, :] == tiles[:, None, :, :]).all(-1).any(-1)
+        # each path tile within the window marks its cell there (i east, j north: i * 5 + j);
+        # the others (padding included) go to a spare column, dropped (paths never overlap)
+        rel = tiles - cell[:, None, :] + WINDOW // 2  # (n, T, 2)
+        inside = ((rel >= 0) & (rel < WINDOW)).all(-1)
+        at = torch.where(inside, rel[..., 0] * WINDOW + rel[..., 1], WINDOW * WINDOW)
+        window = torch.zeros(len(at), WINDOW * WINDOW + 1, dtype=st.dtype)
+        window = window.scatter_(1, at, 1.0)[:, : WINDOW * WINDOW]
         obs = torch.cat(
             [qpos[:, 2:], qvel, offset, torch.cos(yaw)[:, None], torch.sin(yaw)[:, None], window],
             1,
@@ -914,9 +930,10 @@ class CliffEnv(TaskWorld):
         if not 0 <= index < self.num_envs:
             raise IndexError(f"row {index} outside 0..{self.num_envs - 1}")
         renderer = self._get_renderer(width, height)
-        m, d, src = self._render_model, self._render_data, self._models[index]
-        m.geom_pos[:] = src.geom_pos
-        m.geom_rgba[:] = src.geom_rgba
+        m, d, t0, n = self._render_model, self._render_data, self._tile0, int(self.n_tiles[index])
+        m.geom_rgba[t0 : t0 + self.rules.max_tiles] = TILE_RGBA
+        m.geom_rgba[t0], m.geom_rgba[t0 + n - 1] = START_RGBA, GOAL_RGBA
+        d.mocap_pos[:] = self.tile_positions(torch.tensor([index]))[0]
         mujoco.mj_setState(m, d, self._state[index], _FULL)
         mujoco.mj_forward(m, d)
         centers = self.tile_centers(index).numpy()

@@ -145,7 +145,7 @@ def test_paths_follow_the_sketch_with_lengths_drawn_at_reset():
             assert all(lo <= n <= hi for _, n in runs)
             seen.add(int(env.n_tiles[b]))
             assert (
-                env._models[b].geom_pos[env._tile0 + env.n_tiles[b] - 1][:2].tolist()
+                env.tile_positions()[b, env.n_tiles[b] - 1, :2].tolist()
                 == (tiles[-1].double() * env.tile_size).tolist()
             )
     assert len(seen) >= 4  # variable-length paths
