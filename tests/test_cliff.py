@@ -154,6 +154,26 @@ def test_paths_follow_the_sketch_with_lengths_drawn_at_reset():
     assert (win[:, 2, 2] == 1).all() and (win[:, 2, 1] == 1).all() and (win[:, 2, 3] == 0).all()
 
 
+def test_every_env_stands_on_its_own_tiles_in_one_batched_call():
+    """One model serves every env: each env's tiles are its own mocap positions, passed with
+    its torques, so an ant finds ground where its own path runs and none where only another
+    env's path does."""
+    world = CliffEnv(batch_size=[4], seed=0, n_threads=2)
+    e, n = world.task_index("path 1"), world.task_index("path 0")  # east, north
+    world.reset(TensorDict({"task": torch.tensor([e, n, e, n])}, batch_size=[4]))
+    east = (world.tile_size, 0.0)  # on the first tile of path 1 (east) only
+    for row in range(4):
+        teleport(world, east, z=0.7, row=row)
+    for _ in range(20):
+        world._advance(zeros(world), None)
+    z = world.physics_state()["qpos"][:, 2]
+    assert (z[[0, 2]] > 0.2).all(), z  # standing on their tile
+    assert (z[[1, 3]] < world.fall_height).all(), z  # nothing under them: falling
+    tiles = world.tile_positions()
+    assert tiles[0, 1, :2].tolist() == [world.tile_size, 0.0]
+    assert tiles[1, 1, :2].tolist() == [0.0, world.tile_size]
+
+
 def test_seeding_and_threading_are_deterministic():
     def run(seed, threads):
         env = CliffEnv(batch_size=[4], seed=seed, n_threads=threads)
