@@ -18,6 +18,8 @@ checkpoint:
   resume: null      # path of a checkpoint.pt to resume from (the same run, continued exactly)
   init: null        # path of a checkpoint.pt to warm-start from: its policy and the critic of
                     # the tasks both runs have; optimizer, curriculum and counters start fresh
+  init_fresh_stop: false  # with init: keep this run's initial STOP heads (agent.stop_bias), so a
+                          # stage after one where every task ended at its goal explores STOPs again
 
 hydra:
   run:

@@ -376,6 +376,17 @@ def test_warm_start_maps_the_linear_critic_by_task_name(tmp_path):
         assert torch.equal(c_dst.bias[j], c_src.bias[i])
     for a, b in zip(dst.policy.parameters(), src.policy.parameters(), strict=True):
         assert torch.equal(a, b)
+    # init_fresh_stop: the STOP logits keep this run's initialisation, the rest comes over
+    ckpt = str(tmp_path / "checkpoint.pt")
+    fs = Trainer(small_cfg(checkpoint={"init": ckpt, "init_fresh_stop": True}))
+    fresh = Trainer(small_cfg())
+    assert fs.warm_start_info["fresh_stop"] and not dst.warm_start_info["fresh_stop"]
+    s_fs, s_src, s_fresh = fs.policy.stack, src.policy.stack, fresh.policy.stack
+    assert torch.equal(s_fs.b2[:, -1], s_fresh.b2[:, -1])
+    assert not torch.equal(s_fs.b2[:, -1], s_src.b2[:, -1])  # one update moved the source's
+    assert torch.equal(s_fs.w2[..., -1], s_fresh.w2[..., -1])
+    assert torch.equal(s_fs.w2[..., :-1], s_src.w2[..., :-1])
+    assert torch.equal(s_fs.w1, s_src.w1) and torch.equal(s_fs.b2[:, :-1], s_src.b2[:, :-1])
     with pytest.raises(CheckpointError, match="world='craft'"):
         Trainer(
             small_cfg(env={"name": "maze"}, checkpoint={"init": str(tmp_path / "checkpoint.pt")})

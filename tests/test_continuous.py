@@ -307,6 +307,23 @@ def test_warm_start_takes_the_policy_and_the_critic_of_the_shared_tasks(tmp_path
             assert torch.equal(w_dst[step], w_src[2 + min(step, 1)])
         assert torch.equal(w_dst[3:], fresh.critic.module.net[-1].weight[3:])  # the new tasks'
         assert torch.equal(dst.critic.module.net[0].weight, src.critic.module.net[0].weight)
+        # init_fresh_stop: every subpolicy keeps this run's initial [go, stop] logits
+        fs = Trainer(
+            cliff_cfg(env=tasks, agent=per_step,
+                      checkpoint={"init": ckpt, "init_fresh_stop": True})
+        )  # fmt: skip
+        assert fs.warm_start_info["fresh_stop"] and not info["fresh_stop"]
+        d = fs.policy.stack.action_dim
+        for p_fs, p_src, p_fresh in zip(
+            fs.policy.stack.stop_head(),
+            src.policy.stack.stop_head(),
+            fresh.policy.stack.stop_head(),
+        ):
+            (a, cols), (b, _), (c, _) = p_fs, p_src, p_fresh
+            assert torch.equal(a[..., cols], c[..., cols])
+            assert not torch.equal(a[..., cols], b[..., cols])  # one update moved the source's
+            assert torch.equal(a[..., :d], b[..., :d])  # the torques' come over
+        assert torch.equal(fs.policy.stack.weights[0], src.policy.stack.weights[0])
         # the run goes on from there, and its own checkpoints keep where it started
         run = Trainer(
             cliff_cfg(env=tasks, agent=per_step, collector={"max_updates": 1},

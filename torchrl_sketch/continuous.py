@@ -195,6 +195,12 @@ class ContinuousSubpolicyStack(nn.Module):
         keep = (~self.frozen).to(grad.dtype).view(-1, *([1] * (grad.ndim - 1)))
         return grad * keep
 
+    def stop_head(self) -> list[tuple[nn.Parameter, slice]]:
+        """The parameters of every subpolicy's STOP head (its ``[go, stop]`` logits):
+        ``(parameter, columns)`` pairs, the columns along the parameter's last dimension."""
+        cols = slice(self.action_dim, self.action_dim + 2)
+        return [(self.weights[-1], cols), (self.biases[-1], cols)]
+
     def forward(
         self, observation: torch.Tensor, symbol: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

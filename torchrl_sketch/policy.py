@@ -92,6 +92,11 @@ class SubpolicyStack(nn.Module):
         keep = (~self.frozen).to(grad.dtype).view(-1, *([1] * (grad.ndim - 1)))
         return grad * keep
 
+    def stop_head(self) -> list[tuple[nn.Parameter, slice]]:
+        """The parameters of every subpolicy's STOP logit: ``(parameter, columns)`` pairs,
+        the columns along the parameter's last dimension."""
+        return [(self.w2, slice(-1, None)), (self.b2, slice(-1, None))]
+
     def forward(self, observation: torch.Tensor, symbol: torch.Tensor) -> torch.Tensor:
         batch = observation.shape[:-1]
         x = observation if observation.ndim == 2 else observation.reshape(-1, self.in_dim)

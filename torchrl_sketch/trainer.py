@@ -333,7 +333,7 @@ class Trainer:
         if resume:
             self.load_checkpoint(resume)
         if init:
-            self.warm_start(init)
+            self.warm_start(init, fresh_stop=bool(_get(cfg, "checkpoint.init_fresh_stop", False)))
 
     # ------------------------------------------------------------------ logging
     def _make_logger(self):
@@ -591,16 +591,22 @@ class Trainer:
                 )
         return state
 
-    def warm_start(self, path: str | Path) -> dict[str, Any]:
+    def warm_start(self, path: str | Path, fresh_stop: bool = False) -> dict[str, Any]:
         """Starts this run from another run's weights (``checkpoint.init``): the policy (every
         subpolicy and the observation statistics) and, for each task both runs have (by name),
         its critic's value functions; the other tasks' value functions, the optimizer, the
         curriculum and the counters start fresh. The checkpoint must be of the same world, with
         the same symbols and agent architecture; its tasks may differ (a curriculum stage on
-        some of the paths, then all of them). Returns what was taken (also kept in the summary
+        some of the paths, then all of them). With ``fresh_stop`` (``checkpoint.init_fresh_stop``)
+        every subpolicy keeps this run's initial STOP head (``agent.stop_bias``) instead: a stage
+        whose tasks all end at their goal never rewards a STOP, and its policies learn to all
+        but never take one; the next stage's multi-segment paths need STOPs at the corners,
+        and a fresh head explores them again. Returns what was taken (also kept in the summary
         and in this run's checkpoints): the source's env steps, episodes and minutes."""
         path = Path(path)
         state = self._read_checkpoint(path, ("format_version", "world", "symbols"))
+        head = self.policy.stack.stop_head() if fresh_stop else []
+        initial = [p.detach()[..., cols].clone() for p, cols in head]
         try:
             self.policy.load_state_dict(state["policy"])
         except RuntimeError as err:
@@ -608,6 +614,9 @@ class Trainer:
                 f"checkpoint {str(path)!r}: its policy does not fit this run's agent "
                 f"(agent.hidden, agent.activation, ... must be the same): {err}"
             ) from err
+        with torch.no_grad():
+            for (p, cols), value in zip(head, initial):
+                p[..., cols] = value
         shared = transfer_critic(
             self.critic.module,
             state["critic"],
@@ -622,6 +631,7 @@ class Trainer:
             "frames": int(c["frames"]) + int(before["frames"]),
             "episodes": int(c["episodes"]) + int(before["episodes"]),
             "minutes": c["elapsed"] / 60 + float(before["minutes"]),
+            "fresh_stop": bool(fresh_stop),
         }
         return self.warm_start_info
 
