@@ -30,10 +30,10 @@ the parked tiles would push the camera's clip planes out of reach.
 
 **Physics.** ``mujoco.rollout.Rollout`` with a persistent thread pool (``n_threads``, default:
 every core this process may use) steps the active envs for ``frame_skip`` physics steps in C,
-outside the GIL, all with the one model; no Python loop runs per env or per physics step. The full physics state
-(``mjSTATE_FULLPHYSICS``) of every env is one float64 array. Rollouts start each env step with
-a zero solver warm start (``mujoco.rollout``'s rule), which makes every step a pure function
-of the state and the action, whatever the threading.
+outside the GIL, all with the one model; no Python loop runs per env or per physics step. The
+full physics state (``mjSTATE_FULLPHYSICS``) of every env is one float64 array. Rollouts start
+each env step with a zero solver warm start (``mujoco.rollout``'s rule), which makes every
+step a pure function of the state and the action, whatever the threading.
 
 **Observation** ``"observation"`` (float32, 56):
 
