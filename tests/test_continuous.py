@@ -253,6 +253,13 @@ def cliff_cfg(**over):
     return cfg
 
 
+def test_one_task_name_as_a_string_is_one_task_not_its_letters():
+    env = make_sketch_env(cliff_cfg(env={"tasks": "path 1"}), 2, 0)
+    assert list(env.task_names) == ["path 1"]
+    with pytest.raises(ValueError, match=r"unknown task\(s\) \['all'\]"):
+        make_sketch_env(cliff_cfg(env={"tasks": "all"}), 2, 0)
+
+
 def test_the_config_sets_the_quit_penalty_of_the_sketch_layer():
     assert make_sketch_env(cliff_cfg(), 2, 0).quit_penalty == 0.0
     env = make_sketch_env(cliff_cfg(env={"quit_penalty": 3.0}), 2, 0)

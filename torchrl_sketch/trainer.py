@@ -88,6 +88,8 @@ def make_sketch_env(cfg: Mapping, batch: int, seed: int) -> SketchEnv:
     tasks = _get(cfg, "env.tasks")
     sketches = world.rules.sketches
     if tasks is not None:
+        if isinstance(tasks, str):  # env.tasks=get_wood: one task, not its letters
+            tasks = [tasks]
         unknown = [t for t in tasks if t not in sketches]
         if unknown:
             raise ValueError(f"unknown task(s) {unknown}; this world's tasks: {list(sketches)}")
