@@ -387,6 +387,10 @@ def test_warm_start_maps_the_linear_critic_by_task_name(tmp_path):
     assert torch.equal(s_fs.w2[..., -1], s_fresh.w2[..., -1])
     assert torch.equal(s_fs.w2[..., :-1], s_src.w2[..., :-1])
     assert torch.equal(s_fs.w1, s_src.w1) and torch.equal(s_fs.b2[:, :-1], s_src.b2[:, :-1])
+    with pytest.raises(ValueError, match="only with checkpoint.init"):
+        Trainer(small_cfg(checkpoint={"init_fresh_stop": True}))
+    with pytest.raises(ValueError, match="expected true or false"):
+        Trainer(small_cfg(checkpoint={"init": ckpt, "init_fresh_stop": "yes"}))
     with pytest.raises(CheckpointError, match="world='craft'"):
         Trainer(
             small_cfg(env={"name": "maze"}, checkpoint={"init": str(tmp_path / "checkpoint.pt")})

@@ -332,10 +332,16 @@ class Trainer:
                 f"checkpoint.resume={resume!r} and checkpoint.init={init!r}: give one (resume "
                 "continues a run exactly, init starts a new one from another run's weights)"
             )
+        fresh_stop = _get(cfg, "checkpoint.init_fresh_stop", False)
+        if fresh_stop not in (True, False) or (fresh_stop and not init):
+            raise ValueError(
+                f"checkpoint.init_fresh_stop={fresh_stop!r}: expected true or false, and true "
+                "only with checkpoint.init (it chooses the warm start's STOP heads)"
+            )
         if resume:
             self.load_checkpoint(resume)
         if init:
-            self.warm_start(init, fresh_stop=bool(_get(cfg, "checkpoint.init_fresh_stop", False)))
+            self.warm_start(init, fresh_stop=fresh_stop)
 
     # ------------------------------------------------------------------ logging
     def _make_logger(self):
