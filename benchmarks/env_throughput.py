@@ -223,7 +223,8 @@ def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> floa
 
     B, fs, m = world.num_envs, world.frame_skip, world.model
     datas = [mujoco.MjData(m) for _ in range(B)]
-    q0, v0 = world.physics_state()["qpos"].numpy(), world.physics_state()["qvel"].numpy()
+    start = world.physics_state()
+    q0, v0 = start["qpos"].numpy(), start["qvel"].numpy()
     for d, tiles, q, v in zip(datas, world.tile_positions(), q0, v0):
         d.mocap_pos[:] = tiles
         d.qpos[:], d.qvel[:] = q, v
