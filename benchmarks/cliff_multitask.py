@@ -207,25 +207,25 @@ def main(argv: list[str] | None = None) -> dict:
         h["frames_total"] = h["frames"] + warm["frames"]
     final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
     per_task = evaluate(
-        final_env, trainer.actor, args.eval_episodes, mode=trainer.eval_mode
+        final_env, trainer.actor, args.eval_episodes, mode=trainer.cfg.eval.mode
     ).tolist()
     names = list(trainer.env.task_names)
     mean = sum(per_task) / len(per_task)
     # the same policy under the other evaluation mode (sampled torques and STOPs, or their modes)
-    other = "mean" if trainer.eval_mode == "sample" else "sample"
+    other = "mean" if trainer.cfg.eval.mode == "sample" else "sample"
     other_per_task = evaluate(final_env, trainer.actor, args.eval_episodes, mode=other).tolist()
     other_mean = sum(other_per_task) / len(other_per_task)
     trainer.history.append({"frames": trainer.frames, "frames_total": frames,
                             "episodes": trainer.episodes, "completion": mean,
                             "per_task": dict(zip(names, per_task))})  # fmt: skip
     ends = outcomes(
-        final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2), trainer.eval_mode
+        final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2), trainer.cfg.eval.mode
     )
     curve = out / "learning_curve_steps.png"
     plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
     print(format_table(names, per_task))
     print(
-        f"evaluated with eval.mode={trainer.eval_mode}; with eval.mode={other}: mean completion "
+        f"evaluated with eval.mode={trainer.cfg.eval.mode}; with eval.mode={other}: mean completion "
         f"{other_mean:.3f} (" + ", ".join(f"{v:.2f}" for v in other_per_task) + ")"
     )
     print("how episodes end (fractions) and the share of the path walked:")
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
               "episodes": summary["episodes"] + warm["episodes"], "frames": frames,
               "minutes": total_minutes, "fps": summary["fps"], "outcomes": ends,
               "warm_start": summary.get("warm_start"),
-              "eval_mode": trainer.eval_mode,
+              "eval_mode": trainer.cfg.eval.mode,
               "other_mode": {"mode": other, "mean": other_mean,
                              "per_task": dict(zip(names, other_per_task))},
               "history": trainer.history}  # fmt: skip

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     train_minutes = (time.perf_counter() - start) / 60
     final_env = make_sketch_env(cfg, 1000, args.seed + 12345)
     per_task = evaluate(
-        final_env, trainer.actor, args.eval_episodes, mode=trainer.eval_mode
+        final_env, trainer.actor, args.eval_episodes, mode=trainer.cfg.eval.mode
     ).tolist()
     mean = sum(per_task) / len(per_task)
     trainer.history.append(

@@ -31,8 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 # The only place that names import paths and constructor arguments: a refactor that moves
 # them edits this block, never the workloads or the digests.
 def _api():
-    from torchrl_sketch import SketchEnv
     from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
+
+    from torchrl_sketch import SketchEnv
     from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 
     return SketchEnv, ContinuousSketchEnv, CraftEnv, MazeEnv, CliffEnv
@@ -55,7 +56,7 @@ def _train(overrides: list[str]) -> dict:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from torchrl_sketch.trainer import Trainer
+    from torchrl_sketch.trainer import Trainer  # registers the config schemas
 
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=overrides)

@@ -11,10 +11,10 @@ from torchrl.objectives.value import GAE
 from torchrl_sketch.envs import CraftEnv
 
 from torchrl_sketch import SketchEnv
-from torchrl_sketch.critic import CRITICS, make_critic
+from torchrl_sketch.modules.critic import CRITICS, make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.loss import SketchActorCriticLoss
-from torchrl_sketch.policy import SketchPolicy, make_actor
+from torchrl_sketch.objectives import SketchActorCriticLoss
+from torchrl_sketch.modules.policy import SketchPolicy, make_actor
 from torchrl_sketch.trainer import CheckpointError, Trainer, TrainingDiverged
 
 SYMBOLS = ["a", "b", "c"]
@@ -112,8 +112,8 @@ def test_trainer_per_step_critic_reads_the_sketch_step():
     assert trainer.critic.in_keys[-1] == "sketch_step"
     assert trainer.critic.module.bias.shape == (10 * trainer.env.max_sketch_len,)
     assert trainer.train()["updates"] == 2
-    with pytest.raises(ValueError, match="critic_per_step='yes'"):
-        Trainer(small_cfg(agent={"critic_per_step": "yes"}))
+    with pytest.raises(ValueError, match=r"'maybe'.*\n.*agent.critic_per_step"):
+        Trainer(small_cfg(agent={"critic_per_step": "maybe"}))
     mlp = Trainer(
         small_cfg(
             agent={"critic_per_step": True, "critic_hidden": [8]}, collector={"max_updates": 2}
@@ -387,10 +387,10 @@ def test_warm_start_maps_the_linear_critic_by_task_name(tmp_path):
     assert torch.equal(s_fs.w2[..., -1], s_fresh.w2[..., -1])
     assert torch.equal(s_fs.w2[..., :-1], s_src.w2[..., :-1])
     assert torch.equal(s_fs.w1, s_src.w1) and torch.equal(s_fs.b2[:, :-1], s_src.b2[:, :-1])
-    with pytest.raises(ValueError, match="only with checkpoint.init"):
+    with pytest.raises(ValueError, match="init_fresh_stop=True needs checkpoint.init"):
         Trainer(small_cfg(checkpoint={"init_fresh_stop": True}))
-    with pytest.raises(ValueError, match="expected true or false"):
-        Trainer(small_cfg(checkpoint={"init": ckpt, "init_fresh_stop": "yes"}))
+    with pytest.raises(ValueError, match=r"'sure'.*\n.*checkpoint.init_fresh_stop"):
+        Trainer(small_cfg(checkpoint={"init": ckpt, "init_fresh_stop": "sure"}))
     with pytest.raises(CheckpointError, match="world='craft'"):
         Trainer(
             small_cfg(env={"name": "maze"}, checkpoint={"init": str(tmp_path / "checkpoint.pt")})
@@ -595,7 +595,7 @@ def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_
 
 
 def test_sparse_mlp_critic_equals_the_dense_one():
-    from torchrl_sketch.continuous import RunningNorm, TaskMLPCritic
+    from torchrl_sketch.modules import RunningNorm, TaskMLPCritic
 
     torch.manual_seed(5)
     dense = TaskMLPCritic(16, 3, [8, 8], norm=RunningNorm(16, enabled=False), n_steps=2)

@@ -14,15 +14,15 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_sketch.envs import CliffEnv
 
-from torchrl_sketch.continuous import (
+from torchrl_sketch.modules import (
     ClippedNormalStop,
     ContinuousSketchActor,
-    ContinuousSketchLoss,
     ContinuousSketchPolicy,
     RunningNorm,
     TaskMLPCritic,
+    make_critic,
 )
-from torchrl_sketch.critic import make_critic
+from torchrl_sketch.objectives import ContinuousSketchLoss
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 from torchrl_sketch.trainer import CheckpointError, Trainer, make_sketch_env
 

@@ -1,7 +1,8 @@
 """Hydra CLI: ``python -m torchrl_sketch.train env=craft agent=modular seed=3 ...``.
 
 Config groups live in ``conf/`` (env, agent, loss, optim, curriculum, collector, eval, logger,
-recipe). Each run writes its outputs (checkpoint, learning curve, logs) to Hydra's run folder.
+recipe) over the schemas of :mod:`torchrl_sketch.trainer.config`. Each run writes its outputs
+(checkpoint, learning curve, logs) to Hydra's run folder.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from torchrl_sketch.perf import tune_malloc
 from torchrl_sketch.trainer import Trainer
@@ -30,19 +31,21 @@ def format_table(names: list[str], values: list[float]) -> str:
 def main(cfg: DictConfig) -> float:
     tune_malloc()
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    trainer = Trainer(OmegaConf.to_container(cfg, resolve=True), run_dir=run_dir, progress=True)
+    trainer = Trainer(cfg, run_dir=run_dir, progress=True)
     summary = trainer.train()
     per_task = trainer.evaluate()
-    trainer.history.append({**summary["history"][-1], "per_task": dict(zip(trainer.env.task_names, per_task.tolist())),
-                            "completion": float(per_task.mean())} if summary["history"] else
-                           {"episodes": trainer.episodes, "completion": float(per_task.mean()),
-                            "per_task": dict(zip(trainer.env.task_names, per_task.tolist()))})  # fmt: skip
+    final = {
+        "update": trainer.updates, "frames": trainer.frames, "episodes": trainer.episodes,
+        "minutes": trainer.elapsed / 60, "completion": float(per_task.mean()),
+        "per_task": dict(zip(trainer.env.task_names, per_task.tolist())),
+    }  # fmt: skip
+    trainer.history.append(final)
     curve = trainer.plot()
     print(format_table(trainer.env.task_names, per_task.tolist()))
     print(
-        f"updates {summary['updates']}, episodes {summary['episodes']}, env steps {summary['frames']}, "
-        f"{summary['minutes']:.1f} min, {summary['fps']:,.0f} env steps/s; outputs in {run_dir}"
-        + (f" (learning curve: {curve.name})" if curve else "")
+        f"updates {summary['updates']}, episodes {summary['episodes']}, env steps "
+        f"{summary['frames']}, {summary['minutes']:.1f} min, {summary['fps']:,.0f} env steps/s; "
+        f"outputs in {run_dir}" + (f" (learning curve: {curve.name})" if curve else "")
     )
     return float(per_task.mean())
 

@@ -1,2 +1,2 @@
-defaults: [default]
+defaults: [schema, _self_]
 length_bound: false

@@ -1,3 +1,3 @@
-defaults: [default]
+defaults: [schema, _self_]
 length_bound: false
 weighting: false

@@ -1,2 +1,2 @@
+defaults: [schema, _self_]
 backend: csv
-exp_name: sketch

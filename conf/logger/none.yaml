@@ -1,1 +1,2 @@
+defaults: [schema, _self_]
 backend: none

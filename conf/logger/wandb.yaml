@@ -1,4 +1,1 @@
-backend: wandb
-mode: offline            # offline by default; `wandb sync` uploads later
-project: torchrl-sketch
-exp_name: sketch
+defaults: [schema, _self_]

@@ -1,8 +1,7 @@
-# PPO-style clipped multi-epoch updates on the same loss (masking forced STOPs).
+# PPO-style clipped multi-epoch updates on the same loss (forced STOPs masked).
+defaults: [schema, _self_]
 name: ppo
-gamma: 0.9
 lmbda: 0.95
-entropy_coef: 0.001
 critic_coef: 0.5
 clip_epsilon: 0.2
 normalize_advantage: true

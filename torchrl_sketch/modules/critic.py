@@ -1,4 +1,4 @@
-"""Task-conditioned critics (paper §3 "decoupled actor-critic", §4.4 ablation).
+"""Task-conditioned critics (arXiv 1611.01796, §3 "decoupled actor-critic", §4.4 ablation).
 
 A critic reads ``observation`` and ``task`` from the tensordict and writes ``state_value``, so
 TorchRL's value estimators (GAE, TD(lambda)) use it unchanged, ``next`` states included.
@@ -12,18 +12,31 @@ Variants:
 ``n_steps > 1`` (beyond the paper) gives each of those functions one copy per sketch position:
 the critic also reads ``sketch_step``, so a task's value can differ between subtasks. The
 crafting world's inventory hints at the position; the maze's 12 sensors do not.
+
+:class:`TaskMLPCritic` is the same family with a hidden layer (beyond the paper): the ant's
+value is far from linear in its state, and an MLP per (task, sketch position) is the stronger
+critic of the improved recipe on the discrete worlds too.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_sketch.config import cfg_get
+from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.sparse import nonzero_features
 
-__all__ = ["CRITICS", "TaskCritic", "critic_steps", "make_critic", "value_group"]
+__all__ = [
+    "CRITICS",
+    "TaskCritic",
+    "TaskMLPCritic",
+    "make_critic",
+    "make_mlp_critic",
+    "value_group",
+]
 
 CRITICS = ("task+state", "state", "task", "none")
 
@@ -145,10 +158,90 @@ def make_critic(
     )
 
 
-def critic_steps(cfg, env) -> int:
-    """Copies per task that the config's critic keeps: ``env.max_sketch_len`` when
-    ``agent.critic_per_step`` is true (one value function per sketch position), else 1."""
-    per_step = cfg_get(cfg, "agent.critic_per_step", False)
-    if not isinstance(per_step, bool):
-        raise ValueError(f"agent.critic_per_step={per_step!r}: expected true or false")
-    return int(env.max_sketch_len) if per_step else 1
+class TaskMLPCritic(nn.Module):
+    """``c_tau(s)``: an MLP over the (standardized) state with one output per task (paper §3's
+    task-conditioned critic, with a hidden layer: the ant's value is far from linear).
+
+    ``variant="state"`` has one output shared by every task. ``n_steps > 1``: one output per
+    (task, sketch position), and ``forward`` takes the ``sketch_step`` too. ``(N, 1)`` from
+    ``(N, in_dim)`` and ``(N,)``. ``sparse=True`` computes the first layer from the non-zero
+    features only (an ``embedding_bag``, as the subpolicies' sparse first layer: the crafting
+    world's wide one-hot features); it takes no observation standardization.
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        n_tasks: int,
+        hidden: int | Sequence[int] = (64, 64),
+        variant: str = "task+state",
+        norm: RunningNorm | None = None,
+        n_steps: int = 1,
+        sparse: bool = False,
+    ) -> None:
+        super().__init__()
+        if variant not in ("task+state", "state"):
+            raise ValueError(
+                f"MLP critic variant {variant!r} unknown; expected 'task+state' or 'state' "
+                "(the 'task' and 'none' critics ignore the state: use the linear critic)"
+            )
+        hidden = [int(hidden)] if isinstance(hidden, int) else [int(h) for h in hidden]
+        if int(n_steps) < 1:
+            raise ValueError(f"critic n_steps={n_steps}: expected >= 1 (1: not per sketch step)")
+        self.variant, self.n_tasks, self.n_steps = variant, n_tasks, int(n_steps)
+        self.norm = RunningNorm(in_dim) if norm is None else norm
+        layers: list[nn.Module] = []
+        for a, b in zip([in_dim, *hidden[:-1]], hidden):
+            layers += [nn.Linear(a, b), nn.Tanh()]
+        outputs = (n_tasks if variant == "task+state" else 1) * self.n_steps
+        layers.append(nn.Linear(hidden[-1], outputs))
+        self.sparse = bool(sparse)
+        if self.sparse:  # the first Linear as a (features, hidden) table for embedding_bag
+            if self.norm.enabled:
+                raise ValueError("a sparse MLP critic reads the raw features: pass a disabled norm")
+            first = layers.pop(0)
+            self.first_weight = nn.Parameter(first.weight.detach().t().contiguous())
+            self.first_bias = nn.Parameter(first.bias.detach().clone())
+        self.net = nn.Sequential(*layers)
+        self.per_task = variant == "task+state"
+
+    def value_rows(self) -> list[str]:
+        """Names of the parameters with one row per value function (the output layer's)."""
+        last = len(self.net) - 1
+        return [f"net.{last}.weight", f"net.{last}.bias"]
+
+    def forward(
+        self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        batch = observation.shape[:-1]
+        x = observation.reshape(-1, observation.shape[-1])
+        if self.sparse:
+            f = nonzero_features(x)
+            pre = nn.functional.embedding_bag(
+                f.cols, self.first_weight, f.offsets, mode="sum", per_sample_weights=f.values
+            )
+            out = self.net(pre + self.first_bias)
+        else:
+            out = self.net(self.norm(x))
+        g = value_group(task, sketch_step, self.per_task, self.n_steps)
+        if out.shape[1] > 1:
+            out = out.gather(1, g[:, None])
+        return out.reshape(*batch, 1)
+
+
+def make_mlp_critic(
+    in_dim: int,
+    n_tasks: int,
+    hidden: int | Sequence[int],
+    variant: str = "task+state",
+    norm: RunningNorm | None = None,
+    n_steps: int = 1,
+    sparse: bool = False,
+) -> TensorDictModule:
+    """:class:`TaskMLPCritic` as a TensorDictModule reading ``observation``, ``task`` (and
+    ``sketch_step`` when ``n_steps > 1``) and writing ``state_value``."""
+    return TensorDictModule(
+        TaskMLPCritic(in_dim, n_tasks, hidden, variant, norm, n_steps, sparse=sparse),
+        in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
+        out_keys=["state_value"],
+    )

@@ -1,8 +1,8 @@
-"""Modular subpolicies routed by sketch symbol (Andreas, Klein & Levine 2017, arXiv 1611.01796, §3).
+"""Discrete subpolicies routed by sketch symbol (Andreas, Klein & Levine 2017, arXiv 1611.01796, §3).
 
-:class:`SketchPolicy` holds one MLP per symbol (in -> 128 ReLU -> |A|+1 logits, STOP bias -3)
-as stacked weights and routes every sample to its symbol's MLP. Samples are grouped by symbol
-(one matrix product per symbol present, never a loop over samples). A sparse first layer is
+:class:`SketchPolicy` holds one MLP per symbol (in -> 128 ReLU -> |A|+1 logits over ``A+``, the
+STOP logit last with its bias at -3 as in the authors' code) as stacked weights and routes every
+sample to its symbol's MLP (:mod:`torchrl_sketch.modules.routed`). A sparse first layer is
 offered for the crafting world's mostly one-hot features: it sums the weight rows of the active
 features (``embedding_bag``), which is exactly the dense product at a fraction of the cost.
 """
@@ -17,27 +17,13 @@ from torch import nn
 from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_sketch.modules.routed import RoutedStack, SymbolRouted, grouped
 from torchrl_sketch.sparse import nonzero_features
 
 __all__ = ["SubpolicyStack", "SketchPolicy", "make_actor"]
 
 
-def _grouped(x: torch.Tensor, symbol: torch.Tensor, n: int, fn) -> torch.Tensor:
-    """Applies ``fn(x_group, s)`` to the samples of each symbol ``s`` and reassembles them."""
-    order = torch.argsort(symbol, stable=True)
-    counts = torch.bincount(symbol, minlength=n).tolist()
-    xs = x.index_select(0, order)
-    outs = []
-    start = 0
-    for s, c in enumerate(counts):
-        if c:
-            outs.append(fn(xs[start : start + c], s))
-            start += c
-    out = torch.cat(outs, 0)
-    return torch.empty_like(out).index_copy_(0, order, out)
-
-
-class SubpolicyStack(nn.Module):
+class SubpolicyStack(RoutedStack):
     """``n_symbols`` two-layer MLPs with stacked weights, applied by symbol.
 
     Args:
@@ -59,7 +45,7 @@ class SubpolicyStack(nn.Module):
         stop_bias: float = -3.0,
         first_layer: str = "dense",
     ) -> None:
-        super().__init__()
+        super().__init__(n_symbols)
         if first_layer not in ("dense", "sparse"):
             raise ValueError(f"first_layer={first_layer!r} unknown; expected 'dense' or 'sparse'")
         if min(n_symbols, in_dim, n_actions, hidden) < 1:
@@ -82,15 +68,7 @@ class SubpolicyStack(nn.Module):
         b2 = torch.empty(n_symbols, n_actions).uniform_(-k2, k2)
         b2[:, -1] = stop_bias
         self.b2 = nn.Parameter(b2)
-        self.register_buffer("frozen", torch.zeros(n_symbols, dtype=torch.bool))
-        for p in (self.w1, self.b1, self.w2, self.b2):
-            p.register_hook(self._mask_frozen)
-
-    def _mask_frozen(self, grad: torch.Tensor) -> torch.Tensor:
-        if not self.frozen.any():
-            return grad
-        keep = (~self.frozen).to(grad.dtype).view(-1, *([1] * (grad.ndim - 1)))
-        return grad * keep
+        self._watch_frozen()
 
     def stop_head(self) -> list[tuple[nn.Parameter, slice]]:
         """The parameters of every subpolicy's STOP logit: ``(parameter, columns)`` pairs,
@@ -102,14 +80,7 @@ class SubpolicyStack(nn.Module):
         x = observation if observation.ndim == 2 else observation.reshape(-1, self.in_dim)
         if self.first_layer == "dense":
             x = x.float()
-        sym = symbol.reshape(-1).long()
-        if x.shape[0] != sym.shape[0]:
-            raise ValueError(
-                f"observation batch {tuple(batch)} and symbol batch {tuple(symbol.shape)} differ"
-            )
-        if sym.numel() and (sym.min() < 0 or sym.max() >= self.n_symbols):
-            bad = sym[(sym < 0) | (sym >= self.n_symbols)][0].item()
-            raise ValueError(f"symbol {bad} outside 0..{self.n_symbols - 1}")
+        sym = self.check_symbols(symbol, x.shape[0], batch)
         if x.shape[0] == 0:
             return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
@@ -122,7 +93,7 @@ class SubpolicyStack(nn.Module):
                 per_sample_weights=f.values,
             )
             h = torch.relu(pre + self.b1[sym])
-            logits = _grouped(
+            logits = grouped(
                 h, sym, self.n_symbols, lambda hs, s: torch.addmm(self.b2[s], hs, self.w2[s])
             )
         else:
@@ -131,11 +102,11 @@ class SubpolicyStack(nn.Module):
                 h = torch.relu(torch.addmm(self.b1[s], xs, self.w1[s]))
                 return torch.addmm(self.b2[s], h, self.w2[s])
 
-            logits = _grouped(x, sym, self.n_symbols, mlp)
+            logits = grouped(x, sym, self.n_symbols, mlp)
         return logits.view(*batch, self.n_actions)
 
 
-class SketchPolicy(TensorDictModule):
+class SketchPolicy(SymbolRouted, TensorDictModule):
     """One subpolicy per sketch symbol, routed by the ``symbol`` key (paper §3).
 
     Reads ``observation`` and ``symbol``, writes ``logits`` over ``A+`` (STOP last). Use it
@@ -169,9 +140,7 @@ class SketchPolicy(TensorDictModule):
         in_keys: Sequence[str] = ("observation", "symbol"),
         out_keys: Sequence[str] = ("logits",),
     ) -> None:
-        symbols = list(symbols)
-        if len(set(symbols)) != len(symbols) or not symbols:
-            raise ValueError(f"symbols must be distinct and non-empty, got {symbols}")
+        symbols = self._check_symbols(symbols)
         stack = SubpolicyStack(len(symbols), in_dim, n_actions, hidden, stop_bias, first_layer)
         super().__init__(stack, in_keys=list(in_keys), out_keys=list(out_keys))
         self.symbols = symbols
@@ -179,50 +148,6 @@ class SketchPolicy(TensorDictModule):
     @property
     def stack(self) -> SubpolicyStack:
         return self.module
-
-    def _index(self, name: str) -> int:
-        if name not in self.symbols:
-            raise ValueError(f"unknown symbol {name!r}; this policy's symbols: {self.symbols}")
-        return self.symbols.index(name)
-
-    def subpolicy_state(self, name: str) -> dict[str, torch.Tensor]:
-        """The weights of the subpolicy of ``name`` (copies)."""
-        i, m = self._index(name), self.stack
-        return {k: getattr(m, k)[i].detach().clone() for k in ("w1", "b1", "w2", "b2")}
-
-    def load_subpolicy(self, name: str, state: dict[str, torch.Tensor]) -> None:
-        """Overwrites the subpolicy of ``name`` with ``state`` (from :meth:`subpolicy_state`)."""
-        i, m = self._index(name), self.stack
-        with torch.no_grad():
-            for k in ("w1", "b1", "w2", "b2"):
-                p = getattr(m, k)
-                if k not in state or state[k].shape != p[i].shape:
-                    raise ValueError(
-                        f"subpolicy state for {name!r}: {k} has shape "
-                        f"{None if k not in state else tuple(state[k].shape)}, expected {tuple(p[i].shape)}"
-                    )
-                p[i].copy_(state[k])
-
-    def freeze(self, *names: str, frozen: bool = True) -> None:
-        """Stops (or, with ``frozen=False``, restarts) gradient flow into the named subpolicies."""
-        for name in names:
-            self.stack.frozen[self._index(name)] = frozen
-
-    def save_subpolicies(self, path: str, names: Sequence[str] | None = None) -> None:
-        """Saves the named subpolicies (default: all) to ``path`` as ``{name: state}``."""
-        names = self.symbols if names is None else list(names)
-        torch.save({n: self.subpolicy_state(n) for n in names}, path)
-
-    def load_subpolicies(self, path: str, names: Sequence[str] | None = None) -> list[str]:
-        """Loads subpolicies saved by :meth:`save_subpolicies` (``weights_only``); returns the names."""
-        saved = torch.load(path, weights_only=True)
-        names = list(saved) if names is None else list(names)
-        missing = [n for n in names if n not in saved]
-        if missing:
-            raise ValueError(f"{path} holds no subpolicy for {missing}; it has {sorted(saved)}")
-        for n in names:
-            self.load_subpolicy(n, saved[n])
-        return names
 
 
 def make_actor(policy: TensorDictModule, action_key: str = "action") -> ProbabilisticActor:

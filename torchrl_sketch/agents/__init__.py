@@ -1,0 +1,68 @@
+"""Agents by name: each builds its TorchRL modules (policy, actor, critic, loss) for a sketch env.
+
+``agent=<name>`` on the command line picks one; :func:`register_agent` adds one. The trainer,
+collector, curriculum, evaluation and checkpoints are the same for every agent.
+
+Examples:
+    >>> from torchrl_sketch.trainer import make_config, make_sketch_env
+    >>> cfg = make_config({"env": {"n_envs": 4}})
+    >>> agent = build_agent(cfg, make_sketch_env(cfg, 4, seed=0))
+    >>> type(agent.loss).__name__
+    'SketchActorCriticLoss'
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
+from torchrl.objectives import LossModule
+
+__all__ = ["Agent", "AGENTS", "register_agent", "build_agent"]
+
+
+@dataclass
+class Agent:
+    """The modules of one agent.
+
+    Attributes:
+        policy: the learned policy module (for the modular agent, the routed subpolicies).
+        actor: what the collector runs: reads observations, writes the action entries and
+            ``action_log_prob``.
+        critic: a TensorDictModule writing ``state_value``.
+        loss: the LossModule the trainer minimises (its value estimator not yet made).
+    """
+
+    policy: nn.Module
+    actor: TensorDictModuleBase
+    critic: TensorDictModule
+    loss: LossModule
+
+
+AgentBuilder = Callable[..., Agent]
+AGENTS: dict[str, AgentBuilder] = {}
+
+
+def register_agent(name: str) -> Callable[[AgentBuilder], AgentBuilder]:
+    """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``."""
+
+    def add(builder: AgentBuilder) -> AgentBuilder:
+        if name in AGENTS:
+            raise ValueError(f"agent {name!r} is registered twice")
+        AGENTS[name] = builder
+        return builder
+
+    return add
+
+
+def build_agent(cfg, env) -> Agent:
+    """The agent ``cfg.agent.name`` for ``env`` (a sketch env), built from the typed ``cfg``."""
+    name = cfg.agent.name
+    if name not in AGENTS:
+        raise ValueError(f"unknown agent {name!r}; valid agents: {sorted(AGENTS)}")
+    return AGENTS[name](cfg, env)
+
+
+from torchrl_sketch.agents import modular  # noqa: E402,F401  (registers "modular")

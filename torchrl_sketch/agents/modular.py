@@ -1,0 +1,90 @@
+"""The modular agent (arXiv 1611.01796, §3): one subpolicy per sketch symbol, routed by the
+``symbol`` key, task-conditioned critics, the decoupled actor-critic loss (eq. 2-3).
+
+Discrete worlds get :class:`~torchrl_sketch.modules.policy.SketchPolicy` (logits over ``A+``);
+continuous ones :class:`~torchrl_sketch.modules.gaussian.ContinuousSketchPolicy` (clipped
+Gaussian torques and a STOP head).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from tensordict.nn import TensorDictModule
+
+from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.modules.critic import make_critic, make_mlp_critic
+from torchrl_sketch.modules.gaussian import ContinuousSketchActor, ContinuousSketchPolicy
+from torchrl_sketch.modules.norm import RunningNorm
+from torchrl_sketch.modules.policy import SketchPolicy, make_actor
+from torchrl_sketch.objectives import ContinuousSketchLoss, SketchActorCriticLoss
+
+__all__ = ["build_modular", "critic_steps", "first_layer_for", "sparse_critic_for"]
+
+
+def critic_steps(agent_cfg, env) -> int:
+    """Value functions per task: ``env.max_sketch_len`` with ``critic_per_step``, else 1."""
+    return int(env.max_sketch_len) if agent_cfg.critic_per_step else 1
+
+
+def first_layer_for(choice: str, obs_dim: int) -> str:
+    """``auto``: the sparse first layer on wide (mostly-zero) features, dense on narrow ones."""
+    if choice == "auto":
+        return "sparse" if obs_dim > 64 else "dense"
+    return choice
+
+
+def sparse_critic_for(choice: Any, first_layer: str) -> bool:
+    """``auto``: the sparse critic exactly when the subpolicies read sparse features."""
+    if choice == "auto":
+        return first_layer == "sparse"
+    if not isinstance(choice, bool):
+        raise ValueError(f"agent.sparse_critic={choice!r}: expected true, false or auto")
+    return choice
+
+
+def _critic(a, env, obs_dim: int, norm: RunningNorm, sparse: bool) -> TensorDictModule:
+    n_steps, n_tasks = critic_steps(a, env), len(env.task_names)
+    if a.critic_hidden:  # beyond the paper: an MLP critic
+        return make_mlp_critic(obs_dim, n_tasks, list(a.critic_hidden), a.critic, norm, n_steps,
+                               sparse=sparse)  # fmt: skip
+    return make_critic(a.critic, obs_dim, n_tasks, sparse=sparse, n_steps=n_steps)
+
+
+def _loss(cls, actor, critic, cfg) -> SketchActorCriticLoss:
+    c = cfg.loss
+    return cls(
+        actor, critic, entropy_coef=c.entropy_coef, critic_coef=c.critic_coef,
+        clip_epsilon=c.clip_epsilon, gamma=c.gamma, lmbda=c.lmbda,
+        normalize_advantage=c.normalize_advantage,
+    )  # fmt: skip
+
+
+@register_agent("modular")
+def build_modular(cfg, env) -> Agent:
+    """The modular agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
+    a = cfg.agent
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
+        spec = env.full_action_spec["action"]
+        low, high = float(spec.space.low.min()), float(spec.space.high.max())
+        hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
+        policy = ContinuousSketchPolicy(
+            env.symbols, obs_dim, spec.shape[-1], hidden=hidden, stop_bias=a.stop_bias,
+            log_std_init=a.log_std_init, min_std=a.min_std, activation=a.activation,
+            norm=RunningNorm(obs_dim, enabled=a.obs_norm),
+        )  # fmt: skip
+        actor = ContinuousSketchActor(policy, low, high)
+        critic = _critic(a, env, obs_dim, policy.norm, sparse=False)
+        return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
+    if not isinstance(a.hidden, int):
+        raise ValueError(f"agent.hidden={a.hidden!r}: the discrete subpolicies take an int")
+    layer = first_layer_for(a.first_layer, obs_dim)
+    policy = SketchPolicy(env.symbols, obs_dim, env.n_actions, hidden=a.hidden,
+                          stop_bias=a.stop_bias, first_layer=layer)  # fmt: skip
+    actor = make_actor(policy)
+    if a.critic_hidden:  # the MLP critic reads the features as the subpolicies do
+        critic = _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
+    else:
+        critic = _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    return Agent(policy, actor, critic, _loss(SketchActorCriticLoss, actor, critic, cfg))

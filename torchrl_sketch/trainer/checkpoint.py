@@ -1,0 +1,217 @@
+"""Checkpoints: an exact resume, or a warm start from another run's weights.
+
+A checkpoint holds everything a resume needs (parameters, optimizer, curriculum, RNG states,
+the running worlds, counters, history) and is written atomically. It also names the world, the
+symbols and the tasks it was trained on; a checkpoint that does not fit the run is refused with
+the reason.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from torchrl_sketch.modules.critic import value_group
+
+__all__ = [
+    "FORMAT_VERSION",
+    "CheckpointError",
+    "identity",
+    "trainer_state",
+    "save_checkpoint",
+    "read_checkpoint",
+    "load_into",
+    "warm_start",
+    "transfer_critic",
+]
+
+FORMAT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be loaded into this run (and why)."""
+
+
+def identity(trainer) -> dict[str, Any]:
+    """What a checkpoint must agree on with the run that loads it."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "world": trainer.cfg.env.name,
+        "symbols": list(trainer.env.symbols),
+        "task_names": list(trainer.env.task_names),
+    }
+
+
+def trainer_state(trainer) -> dict[str, Any]:
+    """The trainer's whole state (what a checkpoint file holds)."""
+    return {
+        **identity(trainer),
+        "policy": trainer.policy.state_dict(),
+        "critic": trainer.critic.state_dict(),
+        "optim": trainer.optim.state_dict(),
+        "curriculum": trainer.curriculum.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+        "env": trainer.env.runtime_state(),
+        "counters": {
+            "updates": trainer.updates,
+            "frames": trainer.frames,
+            "episodes": trainer.episodes,
+            "elapsed": trainer.elapsed,
+        },  # fmt: skip
+        "history": trainer.history,
+        "warm_start": trainer.warm_start_info,
+    }
+
+
+def save_checkpoint(state: Mapping[str, Any], path: str | Path) -> Path:
+    """Writes ``state`` atomically (a temporary file, then a rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(dict(state), tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path: str | Path, mine: Mapping[str, Any], keys: tuple[str, ...]) -> dict:
+    """The checkpoint at ``path``, checked to agree with ``mine`` (an :func:`identity`) on
+    ``keys``; raises :class:`CheckpointError` naming what differs."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception as err:  # truncated or not a checkpoint at all
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} cannot be read ({type(err).__name__}: {err})"
+        ) from err
+    if not isinstance(state, dict) or "format_version" not in state:
+        raise CheckpointError(f"{str(path)!r} is not a torchrl-sketch checkpoint")
+    for key in keys:
+        if state.get(key) != mine[key]:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} has {key}={state.get(key)!r}, this run has {mine[key]!r}"
+            )
+    return state
+
+
+def load_into(trainer, path: str | Path) -> None:
+    """Resumes ``trainer`` exactly from the checkpoint at ``path``."""
+    path = Path(path)
+    state = read_checkpoint(
+        path, identity(trainer), ("format_version", "world", "symbols", "task_names")
+    )
+    trainer.policy.load_state_dict(state["policy"])
+    trainer.critic.load_state_dict(state["critic"])
+    trainer.optim.load_state_dict(state["optim"])
+    trainer.curriculum.load_state_dict(state["curriculum"])
+    torch.set_rng_state(state["torch_rng"])
+    trainer.collector.reset(restore=state["env"])
+    c = state["counters"]
+    trainer.updates, trainer.frames = c["updates"], c["frames"]
+    trainer.episodes, trainer.elapsed = c["episodes"], c["elapsed"]
+    trainer.history = list(state.get("history", []))
+    trainer.warm_start_info = state.get("warm_start")
+    trainer.last_good = path
+
+
+def warm_start(trainer, path: str | Path, fresh_stop: bool = False) -> dict[str, Any]:
+    """Starts ``trainer`` from another run's weights (``checkpoint.init``).
+
+    Takes the policy (every subpolicy and the observation statistics) and, for each task both
+    runs name, its critic's value functions; the other tasks' value functions, the optimizer,
+    the curriculum and the counters start fresh. The checkpoint must be of the same world, with
+    the same symbols and agent architecture; its tasks may differ (a curriculum stage on some
+    of the paths, then all of them). With ``fresh_stop`` every subpolicy keeps this run's
+    initial STOP head: a stage whose tasks all end at their goal never rewards a STOP, and the
+    next stage's corners need STOPs explored again.
+
+    Returns:
+        What was taken, and the source's env steps, episodes and minutes (also kept in the
+        run's summary and checkpoints, summed over a chain of warm starts).
+    """
+    path = Path(path)
+    state = read_checkpoint(path, identity(trainer), ("format_version", "world", "symbols"))
+    head = trainer.policy.stack.stop_head() if fresh_stop else []
+    initial = [p.detach()[..., cols].clone() for p, cols in head]
+    try:
+        trainer.policy.load_state_dict(state["policy"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r}: its policy does not fit this run's agent "
+            f"(agent.hidden, agent.activation, ... must be the same): {err}"
+        ) from err
+    with torch.no_grad():
+        for (p, cols), value in zip(head, initial):
+            p[..., cols] = value
+    shared = transfer_critic(
+        trainer.critic.module, state["critic"], list(state["task_names"]),
+        list(trainer.env.task_names),
+    )  # fmt: skip
+    c = state["counters"]
+    before = state.get("warm_start") or {"frames": 0, "episodes": 0, "minutes": 0.0}
+    return {
+        "path": str(path),
+        "tasks": shared,
+        "frames": int(c["frames"]) + int(before["frames"]),
+        "episodes": int(c["episodes"]) + int(before["episodes"]),
+        "minutes": c["elapsed"] / 60 + float(before["minutes"]),
+        "fresh_stop": bool(fresh_stop),
+    }
+
+
+def transfer_critic(
+    critic: nn.Module, state: Mapping[str, torch.Tensor], src_tasks: list[str], dst_tasks: list[str]
+) -> list[str]:
+    """Loads a critic's ``state`` (a ``TensorDictModule``'s, keys ``module.*``, trained on
+    ``src_tasks``) into ``critic`` (a :class:`TaskCritic` or :class:`TaskMLPCritic` for
+    ``dst_tasks``): the shared parameters as they are, and the value functions (the rows of its
+    :meth:`value_rows` parameters) of each task both lists name. Sketch positions the source
+    had no copy for take its last one (the copy those positions used there). Returns the tasks
+    taken; raises :class:`CheckpointError` on a mismatch of the shared parts."""
+    src = {k.removeprefix("module."): v for k, v in state.items()}
+    mine = critic.state_dict()
+    rows = set(critic.value_rows())
+    if set(src) != set(mine):
+        raise CheckpointError(
+            f"critic parameters {sorted(src)} do not match this run's {sorted(mine)} "
+            "(agent.critic, agent.critic_hidden must be the same)"
+        )
+    for k, v in mine.items():
+        if k not in rows and src[k].shape != v.shape:
+            raise CheckpointError(
+                f"critic parameter {k} has shape {tuple(src[k].shape)}, this run's "
+                f"{tuple(v.shape)} (agent.critic_hidden must be the same)"
+            )
+    per_task = critic.per_task
+    groups_src = len(src_tasks) if per_task else 1
+    n_dst = critic.n_steps
+    row_key = critic.value_rows()[-1]
+    if src[row_key].shape[0] % groups_src:
+        raise CheckpointError(
+            f"critic {row_key} has {src[row_key].shape[0]} rows: not a multiple of the "
+            f"checkpoint's {groups_src} task value functions"
+        )
+    n_src = src[row_key].shape[0] // groups_src
+    if per_task:
+        pairs = [(src_tasks.index(t), j) for j, t in enumerate(dst_tasks) if t in src_tasks]
+    else:
+        pairs = [(0, 0)]
+    # each shared task's value functions, one per sketch position of this run, indexed as the
+    # critics index them (value_group: positions past a critic's copies use its last one)
+    i, j = torch.tensor(pairs, dtype=torch.long).reshape(-1, 2).repeat_interleave(n_dst, 0).T
+    step = torch.arange(n_dst).repeat(len(pairs))
+    src_rows = value_group(i, step, per_task, n_src)
+    dst_rows = value_group(j, step, per_task, n_dst)
+    with torch.no_grad():
+        for k, v in mine.items():
+            if k in rows:
+                v[dst_rows] = src[k][src_rows]
+            else:
+                v.copy_(src[k])
+    return [dst_tasks[j] for _, j in pairs] if per_task else list(dst_tasks)

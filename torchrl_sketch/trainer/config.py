@@ -1,0 +1,283 @@
+"""The configuration, from one source: typed dataclasses registered in Hydra's ``ConfigStore``.
+
+Every option and its default lives here, once. The YAML files under ``conf/`` only select a
+schema (``defaults: [schema, _self_]``) and override what differs from it (a recipe, the PPO
+loss); a typo'd key or a value of the wrong type fails at start-up, naming the key. Modules and
+worlds take plain arguments; only the builders (:mod:`torchrl_sketch.trainer.builders`) read
+a config.
+
+From Python, :func:`make_config` turns a plain mapping (any subset of the keys) into the same
+typed config::
+
+    cfg = make_config({"env": {"name": "maze", "n_envs": 8}, "loss": {"gamma": 0.95}})
+    cfg.env.max_subtask_steps  # 15
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+__all__ = [
+    "Config",
+    "EnvConfig",
+    "CraftEnvConfig",
+    "MazeEnvConfig",
+    "CliffEnvConfig",
+    "ModularAgentConfig",
+    "LossConfig",
+    "OptimConfig",
+    "CurriculumConfig",
+    "CollectorConfig",
+    "EvalConfig",
+    "LoggerConfig",
+    "CheckpointConfig",
+    "ConfigError",
+    "ENV_CONFIGS",
+    "AGENT_CONFIGS",
+    "make_config",
+    "register_configs",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration that does not fit the schema (an unknown key, a wrong type or name)."""
+
+
+# ---------------------------------------------------------------------------- worlds
+@dataclass
+class EnvConfig:
+    """The world and its sketch layer (arXiv 1611.01796, §3)."""
+
+    name: str = "craft"  # craft | maze | cliff
+    n_envs: int = 100  # worlds stepped together
+    rules: str | None = None  # the world's rules/tasks YAML file; None: the packaged tables
+    tasks: Any = None  # task names to train on (a list, or one name); None: all
+    max_steps: int = 100  # episode time limit (truncated after it)
+    max_subtask_steps: int = 15  # low-level steps after which STOP is forced
+    reward_on: str = "goal"  # goal | sketch_end
+    obs_dtype: str = "float32"  # storage of the observation features
+
+
+@dataclass
+class CraftEnvConfig(EnvConfig):
+    """The crafting world (paper §4.2)."""
+
+    obs_dtype: str = "uint8"  # its 0/1 and count features fit a quarter of float32's bytes
+    backend: str = "auto"  # auto (compiled CPU kernels where numba runs) | torch | numba
+
+
+@dataclass
+class MazeEnvConfig(EnvConfig):
+    """The maze, or "light world" (paper §4.2)."""
+
+    name: str = "maze"
+
+
+@dataclass
+class CliffEnvConfig(EnvConfig):
+    """The MuJoCo cliff world (paper §4.2, Fig. 2b), behind the continuous sketch layer."""
+
+    name: str = "cliff"
+    n_envs: int = 64
+    max_steps: int = 1000  # env steps of 0.05 s
+    max_subtask_steps: int = 500  # a segment is 1-3 tiles of 3 m
+    n_threads: int | None = None  # physics threads; None: every core this process may use
+    frame_skip: int = 5  # physics steps per env step (as Gymnasium's Ant-v5)
+    fall_height: float = -0.25  # torso height (m; tile tops at 0) below which the ant fell
+    upright_min: float | None = None  # tilt cosine below which the ant has fallen; None: off
+    progress_reward: float = 0.1  # per tile of progress along the path
+    goal_bonus: float = 1.0  # reaching the goal tile (terminates)
+    fall_penalty: float = 1.0  # a fall (terminates)
+    ctrl_cost: float = 0.0  # weight of |a|^2
+    alive_bonus: float = 0.0  # per simulated env step
+    fall_forfeits_progress: bool = False  # a fall takes back the episode's progress reward
+    center_cost: float = 0.0  # shaping towards the path's centre line
+    quit_is_failure: bool = False  # a sketch ended by STOP short of the goal is a fall
+    quit_penalty: float = 0.0  # charged when the agent's own STOP quits short of the goal
+
+
+ENV_CONFIGS: dict[str, type[EnvConfig]] = {
+    "craft": CraftEnvConfig,
+    "maze": MazeEnvConfig,
+    "cliff": CliffEnvConfig,
+}
+
+
+# ---------------------------------------------------------------------------- agents
+@dataclass
+class ModularAgentConfig:
+    """The modular agent: a subpolicy per symbol, task-conditioned critics (paper §3)."""
+
+    name: str = "modular"
+    hidden: Any = 128  # subpolicy hidden units (an int; a list of ints for the continuous MLP)
+    stop_bias: float = -3.0  # initial bias of the STOP logit (the authors' -3)
+    first_layer: str = "auto"  # dense | sparse (from the non-zero features) | auto (sparse > 64)
+    critic: str = "task+state"  # task+state | state | task | none (paper §4.4)
+    sparse_critic: Any = "auto"  # true | false | auto (with the sparse first layer)
+    critic_per_step: bool = False  # one value function per (task, sketch position)
+    critic_hidden: list[int] | None = None  # an MLP task critic; None: the paper's linear one
+    activation: str = "tanh"  # continuous subpolicies: tanh | relu
+    log_std_init: float = -0.5  # continuous subpolicies: initial log std of the torques
+    min_std: float = 0.0  # continuous subpolicies: a floor under the torque std
+    obs_norm: bool = True  # continuous subpolicies: standardize observations (running stats)
+
+
+AGENT_CONFIGS: dict[str, type] = {"modular": ModularAgentConfig}
+
+
+# ---------------------------------------------------------------------------- learning
+@dataclass
+class LossConfig:
+    """The actor-critic loss (paper eq. 2-3) and its value estimator."""
+
+    name: str = "a2c"  # a2c (the paper) | ppo (clipped multi-epoch updates)
+    gamma: float = 0.9
+    lmbda: float = 1.0  # GAE's lambda; 1: the discounted return
+    entropy_coef: float = 0.001
+    critic_coef: float = 1.0
+    clip_epsilon: float | None = None  # PPO's clip; None: the plain policy gradient
+    normalize_advantage: bool = False
+    epochs: int = 1  # passes over each batch
+    minibatches: int = 1  # minibatches per pass
+
+
+@dataclass
+class OptimConfig:
+    """The optimizer, gradient clipping and the learning-rate schedule."""
+
+    name: str = "rmsprop"  # rmsprop | adam
+    lr: float = 1e-3
+    alpha: float = 0.99  # RMSProp's decay
+    max_grad_norm: float = 1.0
+    lr_final: float | None = None  # with anneal_frames: linear decay to it
+    anneal_frames: int | None = None  # env steps of the decay
+
+
+@dataclass
+class CurriculumConfig:
+    """Algorithm 2 (paper §3.2) and its ablations (paper §4.4)."""
+
+    length_bound: bool = True
+    weighting: bool = True
+    r_good: float = 0.8
+    window: int = 200  # recent episodes per task behind r_hat
+    min_episodes: int = 50  # episodes an active task needs before l_max can grow
+
+
+@dataclass
+class CollectorConfig:
+    """Batches and stopping rules (any of them ends training)."""
+
+    frames_per_batch: int = 2000  # D transitions per update
+    max_updates: int | None = None
+    max_frames: int | None = None
+    max_episodes: int | None = 4_000_000
+    max_minutes: float | None = None
+
+
+@dataclass
+class EvalConfig:
+    """Periodic evaluation on fresh worlds."""
+
+    every: int = 100  # updates between evaluations (0: none)
+    episodes_per_task: int = 100
+    n_envs: int = 1000
+    target_completion: float | None = None  # stop once the mean completion reaches it
+    mode: str = "sample"  # sample: draw the actions (the paper) | mean: each one's mode
+
+
+@dataclass
+class LoggerConfig:
+    """Where the scalars go (TorchRL's loggers)."""
+
+    backend: str = "wandb"  # wandb | csv | none
+    mode: str = "offline"  # wandb: offline (``wandb sync`` uploads later) | online
+    project: str = "torchrl-sketch"
+    exp_name: str = "sketch"
+
+
+@dataclass
+class CheckpointConfig:
+    """Checkpoints: exact resume, or a warm start from another run."""
+
+    every: int = 100  # updates between checkpoints (0: none)
+    resume: str | None = None  # continue this checkpoint's run exactly
+    init: str | None = None  # start from its policy and the critic of the shared tasks
+    init_fresh_stop: bool = False  # with init: keep this run's initial STOP heads
+
+
+@dataclass
+class Config:
+    """A training run."""
+
+    env: Any = MISSING  # one of ENV_CONFIGS, chosen by the env group (or make_config)
+    agent: Any = MISSING  # one of AGENT_CONFIGS, chosen by the agent group
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    seed: int = 0
+    threads: int | None = None  # torch intra-op threads; None: torch's default
+
+
+def register_configs(cs: ConfigStore | None = None) -> ConfigStore:
+    """Registers the schemas: ``config_schema``, and per group ``schema`` (``env``: one per
+    world, ``schema_<name>``; ``agent``: one per agent)."""
+    cs = ConfigStore.instance() if cs is None else cs
+    cs.store(name="config_schema", node=Config)
+    for name, node in ENV_CONFIGS.items():
+        cs.store(group="env", name=f"schema_{name}", node=node)
+    for name, node in AGENT_CONFIGS.items():
+        cs.store(group="agent", name=f"schema_{name}", node=node)
+    for group, node in (
+        ("loss", LossConfig), ("optim", OptimConfig), ("curriculum", CurriculumConfig),
+        ("collector", CollectorConfig), ("eval", EvalConfig), ("logger", LoggerConfig),
+    ):  # fmt: skip
+        cs.store(group=group, name="schema", node=node)
+    return cs
+
+
+def _choice(data: Mapping, group: str, table: Mapping[str, type], default: str) -> type:
+    node = data.get(group) or {}
+    name = node.get("name", default) if isinstance(node, Mapping) else default
+    if name not in table:
+        raise ConfigError(f"unknown {group} {name!r}; valid {group}s: {sorted(table)}")
+    return table[name]
+
+
+def make_config(cfg: Mapping | DictConfig | None = None) -> DictConfig:
+    """The typed config of a run: the schema's defaults, overridden by ``cfg``.
+
+    Args:
+        cfg: a plain mapping or a ``DictConfig`` (e.g. Hydra's composed config) holding any
+            subset of the keys; ``env.name`` and ``agent.name`` pick those groups' schemas.
+
+    Raises:
+        ConfigError: an unknown key, a value of the wrong type or an unknown world or agent,
+            naming the key.
+    """
+    if isinstance(cfg, DictConfig):
+        data = OmegaConf.to_container(cfg, resolve=True)
+    else:
+        data = dict(cfg or {})
+    env = _choice(data, "env", ENV_CONFIGS, "craft")
+    agent = _choice(data, "agent", AGENT_CONFIGS, "modular")
+    schema = OmegaConf.structured(Config(env=env(), agent=agent()))
+    try:
+        merged = OmegaConf.merge(schema, data)
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"bad config: {err}") from None
+    OmegaConf.set_readonly(merged, True)
+    return merged
+
+
+register_configs()  # the schemas are in Hydra's ConfigStore once this module is imported

@@ -1,0 +1,70 @@
+"""Task completion of a policy on fresh worlds (the paper's measure, §4.3): mean final 0/1
+success per task, with sampled actions by default."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_sketch.sketch import SketchEnv
+
+__all__ = ["EVAL_MODES", "exploration_for", "evaluate"]
+
+EVAL_MODES = {"sample": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC}
+
+
+def exploration_for(mode: str) -> ExplorationType:
+    """The exploration type of an evaluation ``mode``: ``"sample"`` draws the actions (the
+    paper's evaluation), ``"mean"`` takes each distribution's mode (for a continuous policy
+    the clipped mean torques and the likelier STOP flag, as continuous-control papers report)."""
+    if mode not in EVAL_MODES:
+        raise ValueError(f"eval.mode={mode!r}: expected one of {list(EVAL_MODES)}")
+    return EVAL_MODES[mode]
+
+
+@torch.no_grad()
+def evaluate(
+    env: SketchEnv,
+    actor: nn.Module,
+    episodes_per_task: int,
+    max_steps: int = 100_000,
+    mode: str = "sample",
+) -> torch.Tensor:
+    """Task completion of ``actor``: mean final 0/1 success per task.
+
+    ``mode="sample"`` (default) samples the actions, ``"mean"`` takes their mode (see
+    :func:`exploration_for`).
+
+    The success is ``("next", "success")`` where the env writes it (worlds with a shaped
+    reward), else the final reward.
+
+    Runs in rounds: every row starts one episode (tasks drawn uniformly among the tasks still
+    short of ``episodes_per_task``) and the round ends when every row has finished it. Only
+    that first episode of each row counts, so quick episodes (often the successes) are not
+    over-represented, as they would be if episodes were counted as they finish.
+    """
+    n_tasks = len(env.task_names)
+    wins = torch.zeros(n_tasks)
+    count = torch.zeros(n_tasks)
+    short = torch.ones(n_tasks)
+    steps = 0
+    with set_exploration_type(exploration_for(mode)):
+        while short.sum() > 0 and steps < max_steps:
+            env.task_probs = short
+            td = env.reset()
+            pending = torch.ones(env.batch_size[0], dtype=torch.bool, device=env.device)
+            while pending.any() and steps < max_steps:
+                td = actor(td)
+                data, td = env.step_and_maybe_reset(td)
+                steps += 1
+                done = data["next", "done"].reshape(-1) & pending
+                if done.any():
+                    task = data["task"][done].cpu()
+                    count.index_add_(0, task, torch.ones(task.numel()))
+                    won = data.get(("next", "success"), None)
+                    won = data["next", "reward"] if won is None else won
+                    wins.index_add_(0, task, won.reshape(-1)[done].float().cpu())
+                    pending &= ~done
+            short = (count < episodes_per_task).float()
+    return wins / count.clamp_min(1)

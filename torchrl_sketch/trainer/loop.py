@@ -1,0 +1,270 @@
+"""The training loop of the sketch agents (arXiv 1611.01796, Algorithms 1-2).
+
+Reads top to bottom: build the sketch env, the agent, the optimizer, the curriculum and the
+collector; then repeat: collect ``frames_per_batch`` transitions, feed the finished episodes to
+the curriculum (which sets the task distribution of the next batch), take the gradient steps,
+evaluate, log and checkpoint.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from torchrl_sketch.agents import build_agent
+from torchrl_sketch.sparse import nonzero_features, remember, select_rows
+from torchrl_sketch.trainer import checkpoint as ckpt
+from torchrl_sketch.trainer.builders import (
+    LinearDecay,
+    as_config,
+    make_collector,
+    make_curriculum,
+    make_optimizer,
+    make_sketch_env,
+)
+from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
+from torchrl_sketch.trainer.logging import log_scalars, make_logger, plot_learning_curve
+
+__all__ = ["Trainer", "TrainingDiverged"]
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite; the last good checkpoint is left in place."""
+
+
+class Trainer:
+    """Trains the agent ``cfg.agent.name`` on ``cfg.env``; ``cfg`` is the Hydra config, or any
+    mapping of its keys (see :func:`~torchrl_sketch.trainer.config.make_config`).
+
+    Examples:
+        >>> trainer = Trainer({"env": {"n_envs": 8}, "collector": {"frames_per_batch": 80,
+        ...                    "max_updates": 2}, "eval": {"every": 0}}, run_dir=None)
+        >>> summary = trainer.train()
+        >>> summary["updates"]
+        2
+    """
+
+    def __init__(
+        self, cfg: Mapping, run_dir: str | Path | None = None, progress: bool = False
+    ) -> None:
+        self.cfg = cfg = as_config(cfg)
+        self.seed = cfg.seed
+        torch.manual_seed(self.seed)
+        if cfg.threads is not None:  # 1 is the robust choice on a machine shared with others
+            if cfg.threads < 1:
+                raise ValueError(f"threads={cfg.threads}: expected a positive number of threads")
+            torch.set_num_threads(cfg.threads)
+        self.run_dir = Path(run_dir) if run_dir is not None else None
+        self.progress = progress
+        self.frames_per_batch = cfg.collector.frames_per_batch
+        if self.frames_per_batch % cfg.env.n_envs:
+            raise ValueError(
+                f"collector.frames_per_batch={self.frames_per_batch} must be a multiple of "
+                f"env.n_envs={cfg.env.n_envs}"
+            )
+        exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
+        self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
+        agent = build_agent(cfg, self.env)
+        self.policy, self.actor, self.critic, self.loss = (
+            agent.policy, agent.actor, agent.critic, agent.loss,
+        )  # fmt: skip
+        self.loss.make_value_estimator()
+        self.params = list(self.policy.parameters()) + list(self.critic.parameters())
+        self.optim = make_optimizer(cfg.optim, self.params)
+        self.lr_at = LinearDecay(cfg.optim.lr, cfg.optim.lr_final, cfg.optim.anneal_frames)
+        self.curriculum = make_curriculum(cfg.curriculum, self.env)
+        self.env.task_probs = self.curriculum.probs()
+        self.updates = self.frames = self.episodes = 0
+        self.elapsed = 0.0
+        self.history: list[dict[str, Any]] = []
+        self.last_good: Path | None = None
+        self.logger = make_logger(cfg.logger, self.run_dir)
+        self.collector = make_collector(self.env, self.actor, self.frames_per_batch)
+        self.warm_start_info: dict[str, Any] | None = None
+        self._start_from(cfg.checkpoint)
+
+    def _start_from(self, c) -> None:
+        if c.resume and c.init:
+            raise ValueError(
+                f"checkpoint.resume={c.resume!r} and checkpoint.init={c.init!r}: give one "
+                "(resume continues a run exactly, init starts a new one from another run's weights)"
+            )
+        if c.init_fresh_stop and not c.init:
+            raise ValueError(
+                "checkpoint.init_fresh_stop=True needs checkpoint.init (it chooses the warm "
+                "start's STOP heads)"
+            )
+        if c.resume:
+            self.load_checkpoint(c.resume)
+        if c.init:
+            self.warm_start(c.init, fresh_stop=c.init_fresh_stop)
+
+    # ------------------------------------------------------------------ one update
+    def lr_now(self) -> float:
+        """The learning rate at ``self.frames`` env steps (``optim.lr``, or its linear decay)."""
+        return self.lr_at(self.frames)
+
+    def _update(self, batch: TensorDictBase) -> dict[str, float]:
+        lr = self.lr_now()  # from the config, also after a resume (the checkpoint's is old)
+        for group in self.optim.param_groups:
+            group["lr"] = lr
+        epochs, minibatches = self.cfg.loss.epochs, self.cfg.loss.minibatches
+        with torch.no_grad():
+            self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
+        keys = self.loss.tensor_keys
+        needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
+                  keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
+        needed += [keys.stop] if hasattr(keys, "stop") else []  # the continuous STOP flag
+        # no "next": smaller minibatches
+        flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(-1)
+        n = flat.numel()
+        # the sparse first layer and critic read the non-zero features: find them once for the
+        # whole batch and hand each minibatch its rows (instead of a nonzero() per minibatch)
+        sparse = self._reads_sparse() and epochs * minibatches > 1
+        feats = nonzero_features(flat.get("observation")) if sparse else None
+        for _ in range(epochs):
+            order = torch.randperm(n) if minibatches > 1 else torch.arange(n)
+            for chunk in order.chunk(minibatches):
+                # index_select copies whole rows (``flat[chunk]`` gathers element by element)
+                mb = flat.apply(lambda v, c=chunk: v.index_select(0, c), batch_size=[chunk.numel()])
+                if feats is not None:
+                    remember(mb.get("observation"), select_rows(feats, chunk))
+                out = self.loss(mb)
+                total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
+                if not torch.isfinite(total):
+                    bad = {k: float(v.detach()) for k, v in out.items()}
+                    raise TrainingDiverged(
+                        f"non-finite loss at update {self.updates + 1} ({bad}); the last good "
+                        f"checkpoint is {self.last_good or 'none (no checkpoint written yet)'}"
+                    )
+                self.optim.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = nn.utils.clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
+                self.optim.step()
+        norm = getattr(self.policy, "norm", None)  # running observation statistics, if any:
+        if norm is not None:  # updated after the epochs, so each batch trains under its own
+            norm.update(batch["observation"])
+        stats = {k: float(v.detach()) for k, v in out.items()}
+        stats["grad_norm"] = float(grad_norm)
+        stats["lr"] = self.optim.param_groups[0]["lr"]
+        return stats
+
+    def _reads_sparse(self) -> bool:
+        stack = getattr(self.policy, "stack", None)
+        critic = getattr(self.critic, "module", None)
+        return getattr(stack, "first_layer", None) == "sparse" or bool(
+            getattr(critic, "sparse", False)
+        )
+
+    # ------------------------------------------------------------------ main loop
+    def _done(self) -> bool:
+        c = self.cfg.collector
+        return (
+            (c.max_updates is not None and self.updates >= c.max_updates)
+            or (c.max_frames is not None and self.frames >= c.max_frames)
+            or (c.max_episodes is not None and self.episodes >= c.max_episodes)
+            or (c.max_minutes is not None and self.elapsed >= 60 * c.max_minutes)
+        )
+
+    def evaluate(self) -> torch.Tensor:
+        """Per-task completion now, on fresh worlds, without touching the training RNG streams."""
+        e = self.cfg.eval
+        with torch.random.fork_rng():
+            torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
+            env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1))
+            return evaluate(env, self.actor, e.episodes_per_task, mode=e.mode)
+
+    def _evaluate_and_log(self, row: dict[str, Any]) -> float:
+        per_task = self.evaluate()
+        row["completion"] = completion = float(per_task.mean())
+        row["per_task"] = dict(zip(self.env.task_names, per_task.tolist()))
+        log_scalars(self.logger, {"eval/completion": completion,
+                                  **{f"eval/{k}": v for k, v in row["per_task"].items()}},
+                    self.frames)  # fmt: skip
+        self.history.append(row)
+        self.plot()
+        return completion
+
+    def train(self) -> dict[str, Any]:
+        """Trains until a stop criterion (updates, frames, episodes, minutes, target) holds."""
+        from tqdm.auto import tqdm
+
+        c = self.cfg
+        bar = tqdm(total=c.collector.max_updates, initial=self.updates,
+                   disable=not self.progress, unit="upd", dynamic_ncols=True)  # fmt: skip
+        completion = float("nan")
+        start = time.perf_counter() - self.elapsed
+        iterator = iter(self.collector)
+        while not self._done():
+            batch = next(iterator)
+            self.frames += batch.numel()
+            self.episodes += self.curriculum.update(batch)
+            self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
+            stats = self._update(batch)
+            self.updates += 1
+            self.elapsed = time.perf_counter() - start
+            fps = self.frames / max(self.elapsed, 1e-9)
+            row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
+                   "minutes": self.elapsed / 60, "l_max": self.curriculum.l_max}  # fmt: skip
+            if c.eval.every and self.updates % c.eval.every == 0:
+                completion = self._evaluate_and_log(row)
+            log_scalars(self.logger, {**{f"train/{k}": v for k, v in stats.items()},
+                                      **self.curriculum.log_dict(),
+                                      "train/episodes": self.episodes, "train/fps": fps},
+                        self.frames)  # fmt: skip
+            bar.update(1)
+            bar.set_postfix(eps=self.episodes, l_max=self.curriculum.l_max,
+                            completion=f"{completion:.2f}", fps=f"{fps:,.0f}")  # fmt: skip
+            every = c.checkpoint.every
+            if every and self.run_dir is not None and self.updates % every == 0:
+                self.save_checkpoint(self.run_dir / "checkpoint.pt")
+            target = c.eval.target_completion
+            if target is not None and completion >= target:
+                break
+        bar.close()
+        if self.run_dir is not None and c.checkpoint.every:
+            self.save_checkpoint(self.run_dir / "checkpoint.pt")
+        return {
+            "updates": self.updates,
+            "frames": self.frames,
+            "episodes": self.episodes,
+            "minutes": self.elapsed / 60,
+            "completion": completion,
+            "fps": self.frames / max(self.elapsed, 1e-9),
+            "history": self.history,
+            "warm_start": self.warm_start_info,
+        }
+
+    def plot(self) -> Path | None:
+        """Writes ``learning_curve.png`` (completion per task and mean against episodes)."""
+        if self.run_dir is None:
+            return None
+        title = f"{self.cfg.agent.name} agent, {self.cfg.env.name} world"
+        return plot_learning_curve(
+            self.history, self.env.task_names, self.run_dir / "learning_curve.png", title
+        )
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return ckpt.trainer_state(self)
+
+    def save_checkpoint(self, path: str | Path) -> Path:
+        """Writes a checkpoint atomically (a temporary file, then a rename)."""
+        self.last_good = ckpt.save_checkpoint(self.state_dict(), path)
+        return self.last_good
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        """Resumes from ``path``; raises :class:`CheckpointError` if it does not fit."""
+        ckpt.load_into(self, path)
+
+    def warm_start(self, path: str | Path, fresh_stop: bool = False) -> dict[str, Any]:
+        """Starts this run from another run's weights (see
+        :func:`~torchrl_sketch.trainer.checkpoint.warm_start`)."""
+        self.warm_start_info = ckpt.warm_start(self, path, fresh_stop)
+        return self.warm_start_info
