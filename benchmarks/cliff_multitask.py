@@ -219,7 +219,10 @@ def main(argv: list[str] | None = None) -> dict:
                             "episodes": trainer.episodes, "completion": mean,
                             "per_task": dict(zip(names, per_task))})  # fmt: skip
     ends = outcomes(
-        final_env, trainer.actor, max(64, args.eval_episodes * len(names) // 2), trainer.cfg.eval.mode
+        final_env,
+        trainer.actor,
+        max(64, args.eval_episodes * len(names) // 2),
+        trainer.cfg.eval.mode,
     )
     curve = out / "learning_curve_steps.png"
     plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")

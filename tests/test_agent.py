@@ -11,10 +11,10 @@ from torchrl.objectives.value import GAE
 from torchrl_sketch.envs import CraftEnv
 
 from torchrl_sketch import SketchEnv
-from torchrl_sketch.modules.critic import CRITICS, make_critic
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.objectives import SketchActorCriticLoss
+from torchrl_sketch.modules.critic import CRITICS, make_critic
 from torchrl_sketch.modules.policy import SketchPolicy, make_actor
+from torchrl_sketch.objectives import SketchActorCriticLoss
 from torchrl_sketch.trainer import CheckpointError, Trainer, TrainingDiverged
 
 SYMBOLS = ["a", "b", "c"]
