@@ -20,6 +20,20 @@ from torchrl_sketch.trainer import CheckpointError, Trainer, TrainingDiverged
 SYMBOLS = ["a", "b", "c"]
 
 
+def with_nonzeros(td: TensorDict, width: int | None = None) -> TensorDict:
+    """Adds ``observation_index``/``observation_value`` as a world with ``emit_index`` writes
+    them: each row's non-zero columns in ascending order, then padding (column 0, value 0)."""
+    x = td["observation"]
+    d = x.shape[-1]
+    width = width or max(1, int((x != 0).sum(-1).max()))
+    cols = torch.arange(d).expand_as(x)
+    key = torch.where(x != 0, cols, d + cols).sort(-1).values[..., :width]
+    pad = key >= d
+    index = torch.where(pad, 0, key)
+    value = torch.where(pad, 0.0, x.gather(-1, index).float())
+    return td.set("observation_index", index).set("observation_value", value)
+
+
 # ---------------------------------------------------------------------- routing
 @pytest.mark.parametrize("first_layer", ["dense", "sparse"])
 def test_routing_gives_no_gradient_to_other_subpolicies(first_layer):
@@ -27,7 +41,7 @@ def test_routing_gives_no_gradient_to_other_subpolicies(first_layer):
     policy = SketchPolicy(SYMBOLS, 10, 4, hidden=8, first_layer=first_layer)
     obs = (torch.rand(32, 10) > 0.6).float()
     td = TensorDict({"observation": obs, "symbol": torch.full((32,), 1)}, batch_size=[32])
-    policy(td)["logits"].pow(2).sum().backward()
+    policy(with_nonzeros(td))["logits"].pow(2).sum().backward()
     m = policy.stack
     for p in (m.w1, m.b1, m.w2, m.b2):
         assert p.grad[1].abs().sum() > 0
@@ -48,7 +62,10 @@ def test_routing_matches_each_subpolicy_alone_and_sparse_equals_dense():
         s = sym[i]
         h = torch.relu(obs[i] @ m.w1[s] + m.b1[s])
         assert torch.allclose(out[i], h @ m.w2[s] + m.b2[s], atol=1e-5)
-    assert torch.allclose(sparse(td.clone())["logits"], out, atol=1e-5)
+    assert sparse.in_keys == ["observation_index", "observation_value", "symbol"]
+    assert torch.allclose(sparse(with_nonzeros(td.clone()))["logits"], out, atol=1e-5)
+    padded = sparse(with_nonzeros(td.clone(), width=12))["logits"]  # padding adds exactly 0
+    assert torch.equal(padded, sparse(with_nonzeros(td.clone()))["logits"])
     assert torch.allclose(m.b2[:, -1], torch.full((3,), -3.0))  # STOP bias
 
 
@@ -65,16 +82,16 @@ def test_sparse_critic_equals_dense_and_uint8_observations(variant):
     obs[3] = 0  # a row without any feature
     td = TensorDict({"observation": obs, "task": torch.randint(0, 3, (40,))}, batch_size=[40])
     want = dense(td.clone())["state_value"]
-    got = sparse(td.clone())["state_value"]
+    assert sparse.in_keys == ["observation_index", "observation_value", "task"]
+    got = sparse(with_nonzeros(td.clone()))["state_value"]
     assert got.shape == (40, 1) and torch.allclose(got, want, atol=1e-5)
     got.sum().backward()
     want.sum().backward()  # accumulates into the dense critic's own parameters
     assert torch.allclose(sparse.module.weight.grad, dense.module.weight.grad, atol=1e-5)
     policy = SketchPolicy(SYMBOLS, 12, 5, hidden=8, first_layer="sparse")
     td["symbol"] = torch.randint(0, 3, (40,))
-    assert torch.allclose(
-        policy(td.clone())["logits"], policy(td.set("observation", obs.float()))["logits"]
-    )
+    as_float = with_nonzeros(td.clone().set("observation", obs.float()))
+    assert torch.equal(policy(with_nonzeros(td.clone()))["logits"], policy(as_float)["logits"])
 
 
 @pytest.mark.parametrize("variant", CRITICS)
@@ -82,7 +99,8 @@ def test_sparse_critic_equals_dense_and_uint8_observations(variant):
 def test_per_step_critic_keeps_one_function_per_sketch_position(variant, sparse):
     torch.manual_seed(4)
     critic = make_critic(variant, 12, 3, sparse=sparse, n_steps=4)
-    assert critic.in_keys == ["observation", "task", "sketch_step"]
+    features = ["observation_index", "observation_value"] if sparse else ["observation"]
+    assert critic.in_keys == [*features, "task", "sketch_step"]
     m = critic.module
     with torch.no_grad():
         m.weight.normal_()
@@ -91,6 +109,7 @@ def test_per_step_critic_keeps_one_function_per_sketch_position(variant, sparse)
     task = torch.randint(0, 3, (30,))
     step = torch.randint(0, 6, (30,))  # positions past n_steps share the last copy
     td = TensorDict({"observation": obs, "task": task, "sketch_step": step}, batch_size=[30])
+    td = with_nonzeros(td)
     got = critic(td)["state_value"].squeeze(-1)
     g = (task if variant in ("task+state", "task") else torch.zeros_like(task)) * 4
     g = g + step.clamp_max(3)
@@ -102,7 +121,7 @@ def test_per_step_critic_keeps_one_function_per_sketch_position(variant, sparse)
     touched = (m.bias.grad != 0).nonzero().squeeze(-1).tolist()
     assert touched == [int(g[0])]
     with pytest.raises(ValueError, match="needs the sketch_step"):
-        m(obs, task)
+        m(*[td[k] for k in features], task)
     with pytest.raises(ValueError, match="n_steps=0"):
         make_critic(variant, 12, 3, n_steps=0)
 
@@ -526,23 +545,12 @@ def test_evaluation_is_not_biased_towards_quick_episodes():
     assert torch.allclose(completion, torch.full((2,), 0.5), atol=0.06), completion
 
 
-def test_minibatch_features_come_from_the_whole_batch(monkeypatch):
-    import torchrl_sketch.sparse as sparse_mod
-
-    x = ((torch.rand(50, 16) > 0.7) * torch.randint(1, 4, (50, 16))).float()
-    x[[0, 7, 49]] = 0  # rows without any feature, first and last included
-    full = sparse_mod.nonzero_features(x)
-    index = torch.randperm(50)[:23]
-    index[0] = 7
-    got, want = sparse_mod.select_rows(full, index), sparse_mod.nonzero_features(x[index])
-    for a, b in zip(got, want):
-        assert torch.equal(a, b)
-    with pytest.raises(ValueError, match="features of 23 rows"):
-        sparse_mod.remember(x, got)
-    # PPO-style minibatches: one nonzero() per update, and the very same parameters
+def test_sparse_layers_read_the_worlds_nonzeros_and_nothing_searches_for_them(monkeypatch):
+    """Data flows one way: with the sparse first layer the crafting world emits its non-zero
+    features, the policy and the critic read them, and no dense observation is searched."""
     cfg = small_cfg(
         loss={"epochs": 2, "minibatches": 4, "clip_epsilon": 0.2},
-        agent={"first_layer": "sparse"},
+        agent={"first_layer": "sparse", "critic_hidden": [8]},
         collector={"max_updates": 2},
     )
     calls = []
@@ -553,18 +561,19 @@ def test_minibatch_features_come_from_the_whole_batch(monkeypatch):
         return real(self, *a, **k)
 
     monkeypatch.setattr(torch.Tensor, "nonzero", counting)
-    runs = {}
-    for reuse in (False, True):
-        calls.clear()
-        trainer = Trainer(cfg)
-        if not reuse:
-            trainer._reads_sparse = lambda: False
-        trainer.train()
-        runs[reuse] = (params(trainer), calls.count((20, 1024)), calls.count((80, 1024)))
-    assert torch.equal(runs[False][0], runs[True][0])
-    assert runs[False][1] == 2 * 2 * 4 and runs[True][1] == 0  # 2 updates x 2 epochs x 4
-    # per update, the value estimator's states and next states; the batch's are those states
-    assert runs[True][2] == 2 * 2
+    trainer = Trainer(cfg)
+    assert trainer.env.world.emit_index
+    assert trainer.actor.in_keys[:2] == ["observation_index", "observation_value"]
+    assert trainer.critic.in_keys[:2] == ["observation_index", "observation_value"]
+    before = [p.detach().clone() for p in trainer.policy.parameters()]
+    calls.clear()
+    trainer.train()
+    assert not [c for c in calls if c and c[-1] == 1024], calls
+    assert any(not torch.equal(a, b) for a, b in zip(before, trainer.policy.parameters()))
+    dense = Trainer(small_cfg(agent={"first_layer": "dense", "sparse_critic": False}))
+    assert not dense.env.world.emit_index and dense.actor.in_keys[0] == "observation"
+    with pytest.raises(ValueError, match=r"MazeEnv does not emit them: use first_layer=dense"):
+        Trainer(small_cfg(env={"name": "maze"}, agent={"first_layer": "sparse"}))
 
 
 def test_learning_rate_decays_linearly_over_env_steps_and_follows_the_config_on_resume(tmp_path):
@@ -611,7 +620,9 @@ def test_sparse_mlp_critic_equals_the_dense_one():
                 a.bias.copy_(b.bias)
     obs = ((torch.rand(25, 16) > 0.7) * torch.randint(1, 3, (25, 16))).to(torch.uint8)
     task, step = torch.randint(0, 3, (25,)), torch.randint(0, 2, (25,))
-    want, got = dense(obs.float(), task, step), sparse(obs, task, step)
+    td = with_nonzeros(TensorDict({"observation": obs}, batch_size=[25]))
+    index, value = td["observation_index"], td["observation_value"]
+    want, got = dense(obs.float(), task, step), sparse(index, value, task, step)
     assert got.shape == (25, 1) and torch.allclose(got, want, atol=1e-5)
     got.sum().backward()
     want.sum().backward()

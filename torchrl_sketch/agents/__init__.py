@@ -20,7 +20,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.objectives import LossModule
 
-__all__ = ["Agent", "AGENTS", "register_agent", "build_agent"]
+__all__ = ["Agent", "AGENTS", "register_agent", "build_agent", "reads_index"]
 
 
 @dataclass
@@ -43,18 +43,33 @@ class Agent:
 
 AgentBuilder = Callable[..., Agent]
 AGENTS: dict[str, AgentBuilder] = {}
+_READS_INDEX: dict[str, Callable[..., bool]] = {}
 
 
-def register_agent(name: str) -> Callable[[AgentBuilder], AgentBuilder]:
-    """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``."""
+def register_agent(
+    name: str, reads_index: Callable[..., bool] | None = None
+) -> Callable[[AgentBuilder], AgentBuilder]:
+    """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
+
+    ``reads_index(cfg, obs_dim) -> bool`` says whether the agent reads the non-zero features a
+    world can emit (``observation_index``/``observation_value``) for observations of ``obs_dim``
+    features; the builders then ask the world for them.
+    """
 
     def add(builder: AgentBuilder) -> AgentBuilder:
         if name in AGENTS:
             raise ValueError(f"agent {name!r} is registered twice")
         AGENTS[name] = builder
+        _READS_INDEX[name] = reads_index or (lambda cfg, obs_dim: False)
         return builder
 
     return add
+
+
+def reads_index(cfg, obs_dim: int) -> bool:
+    """Whether the agent ``cfg.agent.name`` reads the world's non-zero feature index."""
+    name = cfg.agent.name
+    return name in _READS_INDEX and _READS_INDEX[name](cfg, obs_dim)
 
 
 def build_agent(cfg, env) -> Agent:

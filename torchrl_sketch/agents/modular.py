@@ -19,7 +19,7 @@ from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SketchPolicy, make_actor
 from torchrl_sketch.objectives import ContinuousSketchLoss, SketchActorCriticLoss
 
-__all__ = ["build_modular", "critic_steps", "first_layer_for", "sparse_critic_for"]
+__all__ = ["build_modular", "critic_steps", "first_layer_for", "reads_index", "sparse_critic_for"]
 
 
 def critic_steps(agent_cfg, env) -> int:
@@ -43,6 +43,15 @@ def sparse_critic_for(choice: Any, first_layer: str) -> bool:
     return choice
 
 
+def reads_index(cfg, obs_dim: int) -> bool:
+    """Whether the subpolicies or the critic read the world's non-zero features."""
+    a = cfg.agent
+    layer = first_layer_for(a.first_layer, obs_dim)
+    if a.critic_hidden:
+        return layer == "sparse"
+    return layer == "sparse" or sparse_critic_for(a.sparse_critic, layer)
+
+
 def _critic(a, env, obs_dim: int, norm: RunningNorm, sparse: bool) -> TensorDictModule:
     n_steps, n_tasks = critic_steps(a, env), len(env.task_names)
     if a.critic_hidden:  # beyond the paper: an MLP critic
@@ -60,11 +69,17 @@ def _loss(cls, actor, critic, cfg) -> SketchActorCriticLoss:
     )  # fmt: skip
 
 
-@register_agent("modular")
+@register_agent("modular", reads_index=reads_index)
 def build_modular(cfg, env) -> Agent:
     """The modular agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
     a = cfg.agent
     obs_dim = env.observation_spec["observation"].shape[-1]
+    if reads_index(cfg, obs_dim) and "observation_index" not in env.observation_spec.keys():
+        raise ValueError(
+            f"agent.first_layer={a.first_layer!r} / agent.sparse_critic={a.sparse_critic!r} read "
+            f"the non-zero features a world emits (observation_index), and the "
+            f"{type(env.world).__name__} does not emit them: use first_layer=dense"
+        )
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
         spec = env.full_action_spec["action"]
         low, high = float(spec.space.low.min()), float(spec.space.high.max())

@@ -27,7 +27,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchrl_sketch.modules.norm import RunningNorm
-from torchrl_sketch.sparse import nonzero_features
+from torchrl_sketch.modules.sparse import embedding_sum, feature_keys, sparse_dot
 
 __all__ = [
     "CRITICS",
@@ -39,28 +39,6 @@ __all__ = [
 ]
 
 CRITICS = ("task+state", "state", "task", "none")
-
-
-class _SparseDot(torch.autograd.Function):
-    """``out[r] = sum_e weight[index[e]] * values[e]`` over the entries ``e`` of row ``r``.
-
-    Both directions are one ``index_add_`` over the non-zeros (``embedding_bag``'s backward
-    sorts them, which costs ten times more for a one-column weight).
-    """
-
-    @staticmethod
-    def forward(ctx, weight, index, rows, values, n):
-        ctx.save_for_backward(index, rows, values)
-        ctx.size = weight.shape[0]
-        return weight.new_zeros(n).index_add_(0, rows, weight.index_select(0, index) * values)
-
-    @staticmethod
-    def backward(ctx, grad):
-        index, rows, values = ctx.saved_tensors
-        grad_weight = grad.new_zeros(ctx.size).index_add_(
-            0, index, grad.index_select(0, rows) * values
-        )
-        return grad_weight, None, None, None, None
 
 
 def value_group(
@@ -81,8 +59,9 @@ def value_group(
 class TaskCritic(nn.Module):
     """Value ``c_tau(s)`` of the chosen variant, ``(N, 1)`` from ``(N, in_dim)`` and ``(N,)``.
 
-    ``sparse=True`` computes the same linear function from the non-zero features only (an
-    ``embedding_bag``), which is much cheaper on the crafting world's mostly-zero features.
+    ``sparse=True`` computes the same linear function from the non-zero features the world
+    emits (``forward(observation_index, observation_value, task[, sketch_step])``), which is
+    much cheaper on the crafting world's mostly-zero features.
     ``n_steps > 1``: one function per (task, sketch position); ``forward`` then takes the
     ``sketch_step`` too (positions at or past ``n_steps`` share the last copy).
     """
@@ -107,21 +86,18 @@ class TaskCritic(nn.Module):
         """Names of the parameters with one row per value function (:func:`value_group`)."""
         return ["weight", "bias"]
 
-    def forward(
-        self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        batch = observation.shape[:-1]
-        x = observation if observation.ndim == 2 else observation.reshape(-1, observation.shape[-1])
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        features, (task, *step) = _split(inputs, self.sparse)
+        sketch_step = step[0] if step else None
+        batch = features[0].shape[:-1]
         g = value_group(task, sketch_step, self.per_task, self.n_steps)
         if not self.reads_state:
             return self.bias[g].reshape(*batch, 1)
-        if self.sparse and x.shape[0]:
-            # the same linear function from the non-zero features only (they are few)
-            f = nonzero_features(x)
-            w = g[f.rows] * self.in_dim + f.cols
-            values = _SparseDot.apply(self.weight.view(-1), w, f.rows, f.values, x.shape[0])
+        if self.sparse:
+            index, value = features
+            values = sparse_dot(index, value, self.weight.view(-1), g * self.in_dim)
             return (values + self.bias[g]).reshape(*batch, 1)
-        x = x.float()
+        x = features[0].reshape(-1, features[0].shape[-1]).float()
         if self.weight.shape[0] == 1:
             values = x @ self.weight[0] + self.bias[0]
         else:  # every function at once (one matmul), then the row's own
@@ -129,33 +105,47 @@ class TaskCritic(nn.Module):
         return values.reshape(*batch, 1)
 
 
+def _split(inputs: tuple, sparse: bool) -> tuple[tuple, tuple]:
+    """The feature inputs (the observation, or its index and value) and the rest."""
+    k = 2 if sparse else 1
+    if len(inputs) < k + 1:
+        raise ValueError(
+            f"a {'sparse' if sparse else 'dense'} critic reads {feature_keys(sparse)} and the "
+            f"task, got {len(inputs)} inputs"
+        )
+    return inputs[:k], inputs[k:]
+
+
 def make_critic(
     variant: str,
     in_dim: int,
     n_tasks: int,
-    in_keys: tuple[str, ...] = ("observation", "task"),
+    in_keys: Sequence[str] | None = None,
     out_key: str = "state_value",
     sparse: bool = False,
     n_steps: int = 1,
 ) -> TensorDictModule:
     """The task critic as a TensorDictModule reading ``in_keys`` and writing ``out_key``.
 
-    With ``n_steps > 1`` (a function per sketch position) it reads ``"sketch_step"`` as well,
-    unless ``in_keys`` already names three keys.
+    ``in_keys`` defaults to the feature keys (``observation``, or with ``sparse`` the world's
+    ``observation_index`` and ``observation_value``), ``task`` and, with ``n_steps > 1`` (a
+    function per sketch position), ``sketch_step``.
 
     Examples:
         >>> critic = make_critic("task+state", in_dim=1024, n_tasks=10)
         >>> critic.in_keys, critic.out_keys
         (['observation', 'task'], ['state_value'])
     """
-    keys = list(in_keys)
-    if n_steps > 1 and len(keys) == 2:
-        keys.append("sketch_step")
+    keys = list(in_keys) if in_keys is not None else _critic_keys(sparse, n_steps)
     return TensorDictModule(
         TaskCritic(variant, in_dim, n_tasks, sparse=sparse, n_steps=n_steps),
         in_keys=keys,
         out_keys=[out_key],
     )
+
+
+def _critic_keys(sparse: bool, n_steps: int) -> list[str]:
+    return [*feature_keys(sparse), "task"] + (["sketch_step"] if n_steps > 1 else [])
 
 
 class TaskMLPCritic(nn.Module):
@@ -165,8 +155,8 @@ class TaskMLPCritic(nn.Module):
     ``variant="state"`` has one output shared by every task. ``n_steps > 1``: one output per
     (task, sketch position), and ``forward`` takes the ``sketch_step`` too. ``(N, 1)`` from
     ``(N, in_dim)`` and ``(N,)``. ``sparse=True`` computes the first layer from the non-zero
-    features only (an ``embedding_bag``, as the subpolicies' sparse first layer: the crafting
-    world's wide one-hot features); it takes no observation standardization.
+    features the world emits (an ``embedding_bag``, as the subpolicies' sparse first layer: the
+    crafting world's wide one-hot features); it takes no observation standardization.
     """
 
     def __init__(
@@ -210,19 +200,15 @@ class TaskMLPCritic(nn.Module):
         last = len(self.net) - 1
         return [f"net.{last}.weight", f"net.{last}.bias"]
 
-    def forward(
-        self, observation: torch.Tensor, task: torch.Tensor, sketch_step: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        batch = observation.shape[:-1]
-        x = observation.reshape(-1, observation.shape[-1])
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        features, (task, *step) = _split(inputs, self.sparse)
+        sketch_step = step[0] if step else None
+        batch = features[0].shape[:-1]
         if self.sparse:
-            f = nonzero_features(x)
-            pre = nn.functional.embedding_bag(
-                f.cols, self.first_weight, f.offsets, mode="sum", per_sample_weights=f.values
-            )
+            pre = embedding_sum(*features, self.first_weight, None)
             out = self.net(pre + self.first_bias)
         else:
-            out = self.net(self.norm(x))
+            out = self.net(self.norm(features[0].reshape(-1, features[0].shape[-1])))
         g = value_group(task, sketch_step, self.per_task, self.n_steps)
         if out.shape[1] > 1:
             out = out.gather(1, g[:, None])
@@ -238,10 +224,11 @@ def make_mlp_critic(
     n_steps: int = 1,
     sparse: bool = False,
 ) -> TensorDictModule:
-    """:class:`TaskMLPCritic` as a TensorDictModule reading ``observation``, ``task`` (and
-    ``sketch_step`` when ``n_steps > 1``) and writing ``state_value``."""
+    """:class:`TaskMLPCritic` as a TensorDictModule reading the feature keys (as
+    :func:`make_critic`), ``task`` (and ``sketch_step`` when ``n_steps > 1``) and writing
+    ``state_value``."""
     return TensorDictModule(
         TaskMLPCritic(in_dim, n_tasks, hidden, variant, norm, n_steps, sparse=sparse),
-        in_keys=["observation", "task"] + (["sketch_step"] if n_steps > 1 else []),
+        in_keys=_critic_keys(sparse, n_steps),
         out_keys=["state_value"],
     )

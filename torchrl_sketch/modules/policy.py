@@ -18,7 +18,7 @@ from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_sketch.modules.routed import RoutedStack, SymbolRouted, grouped
-from torchrl_sketch.sparse import nonzero_features
+from torchrl_sketch.modules.sparse import embedding_sum, feature_keys
 
 __all__ = ["SubpolicyStack", "SketchPolicy", "make_actor"]
 
@@ -32,8 +32,8 @@ class SubpolicyStack(RoutedStack):
         n_actions: outputs per subpolicy (``|A| + 1`` with STOP last).
         hidden: hidden units (128 in the paper).
         stop_bias: initial bias of the last output (STOP), -3 in the authors' code.
-        first_layer: ``"dense"`` or ``"sparse"`` (same function, computed from the non-zero
-            features only).
+        first_layer: ``"dense"`` or ``"sparse"`` (the same function, computed from the
+            non-zero features the world emits: see :mod:`torchrl_sketch.modules.sparse`).
     """
 
     def __init__(
@@ -75,28 +75,29 @@ class SubpolicyStack(RoutedStack):
         the columns along the parameter's last dimension."""
         return [(self.w2, slice(-1, None)), (self.b2, slice(-1, None))]
 
-    def forward(self, observation: torch.Tensor, symbol: torch.Tensor) -> torch.Tensor:
-        batch = observation.shape[:-1]
-        x = observation if observation.ndim == 2 else observation.reshape(-1, self.in_dim)
-        if self.first_layer == "dense":
-            x = x.float()
-        sym = self.check_symbols(symbol, x.shape[0], batch)
-        if x.shape[0] == 0:
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """Logits ``(..., n_actions)`` from ``(observation, symbol)`` (dense first layer) or
+        ``(observation_index, observation_value, symbol)`` (sparse: the world's non-zeros)."""
+        *features, symbol = inputs
+        if len(features) != (2 if self.first_layer == "sparse" else 1):
+            raise ValueError(
+                f"a {self.first_layer} first layer reads {feature_keys(self.first_layer == 'sparse')} "
+                f"and the symbol, got {len(inputs)} inputs"
+            )
+        batch = features[0].shape[:-1]
+        n = features[0].reshape(-1, features[0].shape[-1]).shape[0] if features[0].ndim else 0
+        sym = self.check_symbols(symbol, n, batch)
+        if n == 0:
             return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
-            f = nonzero_features(x)
-            pre = nn.functional.embedding_bag(
-                (sym[f.rows] * self.in_dim + f.cols).contiguous(),
-                self.w1.view(-1, self.hidden),
-                f.offsets,
-                mode="sum",
-                per_sample_weights=f.values,
-            )
+            index, value = features
+            pre = embedding_sum(index, value, self.w1.view(-1, self.hidden), sym * self.in_dim)
             h = torch.relu(pre + self.b1[sym])
             logits = grouped(
                 h, sym, self.n_symbols, lambda hs, s: torch.addmm(self.b2[s], hs, self.w2[s])
             )
         else:
+            x = features[0].reshape(-1, self.in_dim).float()
 
             def mlp(xs: torch.Tensor, s: int) -> torch.Tensor:
                 h = torch.relu(torch.addmm(self.b1[s], xs, self.w1[s]))
@@ -109,15 +110,17 @@ class SubpolicyStack(RoutedStack):
 class SketchPolicy(SymbolRouted, TensorDictModule):
     """One subpolicy per sketch symbol, routed by the ``symbol`` key (paper §3).
 
-    Reads ``observation`` and ``symbol``, writes ``logits`` over ``A+`` (STOP last). Use it
-    inside :class:`~torchrl.modules.ProbabilisticActor` (see :func:`make_actor`).
+    Reads ``observation`` (or, with the sparse first layer, the world's ``observation_index``
+    and ``observation_value``) and ``symbol``; writes ``logits`` over ``A+`` (STOP last). Use
+    it inside :class:`~torchrl.modules.ProbabilisticActor` (see :func:`make_actor`).
 
     Args:
         symbols: symbol names (index order, as ``SketchEnv.symbols``).
         in_dim: observation features.
         n_actions: ``|A| + 1``.
         hidden, stop_bias, first_layer: see :class:`SubpolicyStack`.
-        in_keys: ``[observation key, symbol key]``; out_keys: ``[logits key]``.
+        in_keys: the feature keys, then the symbol key (default: by ``first_layer``);
+            out_keys: ``[logits key]``.
 
     Examples:
         >>> from torchrl_sketch import SketchEnv
@@ -137,11 +140,13 @@ class SketchPolicy(SymbolRouted, TensorDictModule):
         hidden: int = 128,
         stop_bias: float = -3.0,
         first_layer: str = "dense",
-        in_keys: Sequence[str] = ("observation", "symbol"),
+        in_keys: Sequence[str] | None = None,
         out_keys: Sequence[str] = ("logits",),
     ) -> None:
         symbols = self._check_symbols(symbols)
         stack = SubpolicyStack(len(symbols), in_dim, n_actions, hidden, stop_bias, first_layer)
+        if in_keys is None:
+            in_keys = (*feature_keys(first_layer == "sparse"), "symbol")
         super().__init__(stack, in_keys=list(in_keys), out_keys=list(out_keys))
         self.symbols = symbols
 

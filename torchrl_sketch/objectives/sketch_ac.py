@@ -154,9 +154,8 @@ class SketchActorCriticLoss(LossModule):
         hp["gamma"] = self._gamma
         if "lmbda" in hp:
             hp["lmbda"] = self._lmbda
-        # plain calls, not torch.vmap, over (state, next state): sparse critics use nonzero();
-        # one chunk: the critic reads states and next states in two calls on the batch's own
-        # tensors (no stacked copy), so the sparse features found there serve the minibatches
+        # plain calls, not torch.vmap, over (state, next state): the sparse layers' embedding
+        # sums have no batching rule; one chunk: the critic reads the batch's own tensors
         hp["deactivate_vmap"] = True
         hp["num_chunks"] = 1
         hp.update(hyperparams)

@@ -14,6 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
+from torchrl_sketch.agents import reads_index
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld
 from torchrl_sketch.sketch import SketchEnv
@@ -54,13 +55,27 @@ def _world_options(env_cfg) -> dict[str, Any]:
     return {}
 
 
-def make_world(cfg: Mapping | DictConfig, batch: int, seed: int) -> TaskWorld:
-    """The world ``cfg.env.name`` with ``batch`` rows and seed ``seed``."""
-    e = as_config(cfg).env
-    return ENVS[e.name](
-        batch_size=[batch], rules=e.rules, seed=seed, obs_dtype=getattr(torch, e.obs_dtype),
-        **_world_options(e),
-    )  # fmt: skip
+def make_world(
+    cfg: Mapping | DictConfig, batch: int, seed: int, emit_index: bool | None = None
+) -> TaskWorld:
+    """The world ``cfg.env.name`` with ``batch`` rows and seed ``seed``.
+
+    ``emit_index``: whether the world also emits its non-zero features (a world that can:
+    the crafting world); ``None``: exactly when the agent ``cfg.agent`` reads them.
+    """
+    cfg = as_config(cfg)
+    e = cfg.env
+    options = _world_options(e)
+    make = ENVS[e.name]
+    world = make(batch_size=[batch], rules=e.rules, seed=seed,
+                 obs_dtype=getattr(torch, e.obs_dtype), **options)  # fmt: skip
+    if emit_index is None:
+        obs_dim = world.observation_spec["observation"].shape[-1]
+        emit_index = hasattr(world, "index_width") and reads_index(cfg, obs_dim)
+    if emit_index:
+        world = make(batch_size=[batch], rules=e.rules, seed=seed,
+                     obs_dtype=getattr(torch, e.obs_dtype), emit_index=True, **options)  # fmt: skip
+    return world
 
 
 def task_subset(tasks: Any, sketches: Mapping[str, Sequence[str]]) -> dict[str, list[str]]:

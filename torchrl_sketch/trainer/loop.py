@@ -18,7 +18,6 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from torchrl_sketch.agents import build_agent
-from torchrl_sketch.sparse import nonzero_features, remember, select_rows
 from torchrl_sketch.trainer import checkpoint as ckpt
 from torchrl_sketch.trainer.builders import (
     LinearDecay,
@@ -124,17 +123,11 @@ class Trainer:
         # no "next": smaller minibatches
         flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(-1)
         n = flat.numel()
-        # the sparse first layer and critic read the non-zero features: find them once for the
-        # whole batch and hand each minibatch its rows (instead of a nonzero() per minibatch)
-        sparse = self._reads_sparse() and epochs * minibatches > 1
-        feats = nonzero_features(flat.get("observation")) if sparse else None
         for _ in range(epochs):
             order = torch.randperm(n) if minibatches > 1 else torch.arange(n)
             for chunk in order.chunk(minibatches):
                 # index_select copies whole rows (``flat[chunk]`` gathers element by element)
                 mb = flat.apply(lambda v, c=chunk: v.index_select(0, c), batch_size=[chunk.numel()])
-                if feats is not None:
-                    remember(mb.get("observation"), select_rows(feats, chunk))
                 out = self.loss(mb)
                 total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
                 if not torch.isfinite(total):
@@ -154,13 +147,6 @@ class Trainer:
         stats["grad_norm"] = float(grad_norm)
         stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
-
-    def _reads_sparse(self) -> bool:
-        stack = getattr(self.policy, "stack", None)
-        critic = getattr(self.critic, "module", None)
-        return getattr(stack, "first_layer", None) == "sparse" or bool(
-            getattr(critic, "sparse", False)
-        )
 
     # ------------------------------------------------------------------ main loop
     def _done(self) -> bool:
