@@ -107,7 +107,7 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
                 done = nxt["done"].reshape(-1) & pending
                 if done.any():
                     won = nxt["success"].reshape(-1)
-                    fell = world._failed().reshape(-1) & ~won
+                    fell = world.failed().reshape(-1) & ~won
                     low = world.physics_state()["qpos"][:, 2] < world.fall_height
                     timeout = nxt["truncated"].reshape(-1) & ~won & ~fell
                     task = data["task"].reshape(-1)

@@ -3,7 +3,7 @@
 Random actions, observations computed, auto-resets included. Two ways through the API:
 ``step_and_maybe_reset`` in a loop (what collectors do) and ``env.rollout`` (which keeps every
 step, so it also pays for stacking the trajectory). The scalar reference is the plain-Python
-one-env world of ``tests/``, written from the spec, run on one core.
+one-env world of :mod:`torchrl_sketch.envs.reference`, run on one core.
 
 Usage:
     python benchmarks/env_throughput.py [--env craft] [--batches 1 64 1024 4096 16384] [--seconds 2]
@@ -19,18 +19,13 @@ from __future__ import annotations
 import argparse
 import os
 import random
-import sys
 import time
-from pathlib import Path
 
 import torch
+from torchrl_sketch.envs import CraftEnv
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from torchrl_sketch.envs import CraftEnv  # noqa: E402
-
-from torchrl_sketch import SketchEnv  # noqa: E402
-from torchrl_sketch.perf import tune_malloc  # noqa: E402
+from torchrl_sketch import SketchEnv
+from torchrl_sketch.perf import tune_malloc
 
 
 def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32):
@@ -93,7 +88,7 @@ def scalar_rate(generate, seconds: float) -> float:
 
 
 def scalar_craft_rate(seconds: float) -> float:
-    from scalar_craft import ScalarCraft
+    from torchrl_sketch.envs.reference import ScalarCraft
 
     goals = [t.goal for t in CraftEnv(batch_size=[1]).rules.tasks]
     return scalar_rate(lambda rng: ScalarCraft.generate(rng.choice(goals), rng), seconds)
@@ -124,7 +119,7 @@ def grid_world_table(args, name: str, make, scalar_rate_fn) -> tuple[float, floa
     if args.batches is None:
         args.batches = [1, 64, 1024, 4096, 16384]
     ref = scalar_rate_fn(args.seconds)
-    print(f"scalar reference (tests/scalar_{name}.py, 1 env, 1 core): {ref:,.0f} steps/s")
+    print(f"scalar reference (envs/reference/{name}.py, 1 env, 1 core): {ref:,.0f} steps/s")
     return ref, batch_table(make, ref, args)
 
 
@@ -152,8 +147,8 @@ def make_maze(batch: int, sketch: bool):
 
 
 def scalar_maze_rate(seconds: float) -> float:
-    from scalar_maze import ScalarMaze
     from torchrl_sketch.envs import load_maze_rules
+    from torchrl_sketch.envs.reference import ScalarMaze
 
     routes = [t.route for t in load_maze_rules().tasks]
     return scalar_rate(lambda rng: ScalarMaze.generate(rng.choice(routes), rng), seconds)

@@ -1,12 +1,18 @@
-"""Batched task worlds of torchrl-sketch (installed as ``torchrl_sketch.envs``)."""
+"""Batched task worlds of torchrl-sketch (installed as ``torchrl_sketch.envs``).
 
-from .base import TaskWorld
+The environments of arXiv 1611.01796, §4.2 (crafting, maze and cliff), each a sub-package that
+fills the world contract of :class:`TaskWorld` (``base.py``); ``reference/`` holds the
+plain-Python scalar worlds the batched ones are checked against.
+"""
+
+from .base import TaskWorld, step_output
 from .cliff import CliffEnv, CliffRules, CliffTask, load_cliff_rules
 from .craft import CraftEnv, CraftRules, CraftTask, load_craft_rules, parse_craft_map
 from .maze import MazeEnv, MazeRules, MazeTask, load_maze_rules, parse_maze_map
 
 __all__ = [
     "TaskWorld",
+    "step_output",
     "CraftEnv",
     "CraftRules",
     "CraftTask",

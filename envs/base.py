@@ -1,33 +1,41 @@
-"""Shared plumbing of the batched task worlds.
+"""The world contract: what every batched task world implements and what the base makes of it.
 
 A *task world* is a batched, stateful TorchRL ``EnvBase`` whose every row runs one task of a
-task table and exposes a goal predicate for it. Each world implements four hooks on batched
-tensors and this base class turns them into ``_reset``/``_step`` (reward 1 and ``terminated`` at
-the goal, ``truncated`` at the time limit). The sketch layer (:class:`torchrl_sketch.SketchEnv`)
-drives the same hooks directly, so that its STOP action can leave the world untouched.
+task table and exposes a goal predicate for it (the environments of arXiv 1611.01796, §4.2).
+Each world fills the public hooks of :class:`TaskWorld` on batched tensors (``B`` = the env's
+single batch dimension) and the base turns them into ``_reset`` / ``_step``: reward at the goal
+(or the world's own reward), ``terminated`` at the goal or at a failure, ``truncated`` at the
+time limit. The sketch layers (:class:`torchrl_sketch.SketchEnv` and its continuous variant)
+drive the same hooks directly, so that their STOP action can leave the world untouched (paper
+§3).
 
-Hooks (all batched over the env's single batch dimension ``B``):
-
-- ``_reset_rows(rows, task, tensordict)``: start new episodes in the rows ``rows`` (long
-  indices) for the world tasks ``task``; ``tensordict`` is the reset input (it may carry
-  explicit layouts).
-- ``_advance(action, active)``: apply ``action`` (long, ``(B,)``) in the rows where ``active``
-  is true (``None`` = every row); other rows stay exactly as they are.
-- ``_goal()``: bool ``(B,)``, the goal predicate of each row's task in its current state.
-- ``_world_observe(rows=None)``: dict of observation tensors, matching ``_world_observation_specs()``,
-  for every row or for the rows ``rows``.
+Also here, written once for the worlds and the sketch layers: the step output
+(:func:`step_output`), the discrete action check (:func:`check_discrete_action`) and the task
+distribution that resetting rows draw their task from (:class:`TaskDistribution`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
-__all__ = ["TaskWorld", "RowResetMixin", "sample_tasks", "check_batch_size", "check_probs"]
+from .resets import RowResetMixin, reset_output
+
+__all__ = [
+    "TaskWorld",
+    "TaskDistribution",
+    "RowResetMixin",
+    "step_output",
+    "reset_output",
+    "check_discrete_action",
+    "sample_tasks",
+    "check_batch_size",
+    "check_probs",
+]
 
 
 def check_batch_size(batch_size: int | Sequence[int] | torch.Size) -> torch.Size:
@@ -65,103 +73,137 @@ def sample_tasks(probs: torch.Tensor, n: int, generator: torch.Generator) -> tor
     return torch.multinomial(probs, n, replacement=True, generator=generator)
 
 
-class RowResetMixin:
-    """Partial resets whose cost grows with the rows reset, not with the batch.
+def check_discrete_action(
+    action: torch.Tensor, n: int, batch_size: Sequence[int] | torch.Size
+) -> torch.Tensor:
+    """Returns a discrete action as long ``batch_size``, refusing values outside ``0..n-1``.
 
-    TorchRL's ``reset`` merges a full-batch reset output into the input with ``torch.where``
-    over every key. Through ``reset()`` (and so ``maybe_reset``/``step_and_maybe_reset`` and the
-    collectors), a partial reset here computes observations for the reset rows only and copies
-    them into fresh tensors at those rows; the tensors of the previous step (which the caller
-    may still hold as ``"next"`` data) are never written. A direct ``_reset`` call, as
-    ``TransformedEnv`` makes, gets the ordinary full-batch output.
+    Args:
+        action: one action index per row (any shape with ``prod(batch_size)`` entries).
+        n: the number of actions (``|A|`` for a world, ``|A| + 1`` with STOP).
+        batch_size: the env's batch size ``(B,)``.
 
-    Subclasses call :meth:`_reset_output` at the end of their ``_reset``.
+    Returns:
+        ``action`` as long ``(B,)``.
 
-    A subclass may also hand over *spares* (:meth:`_observe_step`): for an output tensor of its
-    last step, a second tensor with the same values that nothing else holds. The merge then
-    writes the reset rows into the spare in place instead of copying the whole tensor; a spare
-    is used only for the very tensor it was made for, unmodified since (its version counter),
-    and only in the reset that follows that step. Where three spares in a row go unused (a
-    ``TransformedEnv`` merges resets itself, for instance), no more are made.
+    Raises:
+        ValueError: naming the first value outside ``0..n-1`` and the valid range.
+    """
+    if action.shape != batch_size:
+        action = action.reshape(batch_size)
+    lo, hi = torch.aminmax(action)
+    if lo < 0 or hi >= n:
+        bad = action[(action < 0) | (action >= n)][0].item()
+        raise ValueError(f"action {bad} is outside the action space: expected 0..{n - 1}")
+    return action.long()
+
+
+def step_output(
+    obs: Mapping[str, torch.Tensor],
+    reward: torch.Tensor,
+    terminated: torch.Tensor,
+    truncated: torch.Tensor,
+    batch_size: Sequence[int] | torch.Size,
+    device: torch.device | str | None,
+) -> TensorDict:
+    """A step's output, as every world and sketch layer returns it from ``_step``.
+
+    Args:
+        obs: the observation tensors of the new state.
+        reward: the reward of each row, ``(B,)`` or ``(B, 1)``, any real or bool dtype.
+        terminated: bool ``(B,)`` or ``(B, 1)``: the episode ended (goal, failure, sketch end).
+        truncated: bool ``(B,)`` or ``(B, 1)``: the time limit cut the episode.
+        batch_size: the env's batch size ``(B,)``.
+        device: the output's device.
+
+    Returns:
+        ``{**obs, "reward"}`` with ``"reward"`` float32 ``(B, 1)`` and ``"done"``,
+        ``"terminated"``, ``"truncated"`` bool ``(B, 1)`` (``done = terminated | truncated``).
+
+    Examples:
+        >>> out = step_output({}, torch.tensor([1.0, 0.0]), torch.tensor([True, False]),
+        ...                   torch.tensor([False, True]), torch.Size([2]), "cpu")
+        >>> out["done"].squeeze(-1).tolist(), out["reward"].shape
+        ([True, True], torch.Size([2, 1]))
+    """
+    shape = (*batch_size, 1)
+    terminated, truncated = terminated.reshape(shape), truncated.reshape(shape)
+    return TensorDict(
+        {
+            **obs,
+            "reward": reward.to(torch.float32).reshape(shape),
+            "done": terminated | truncated,
+            "terminated": terminated,
+            "truncated": truncated,
+        },
+        batch_size=batch_size,
+        device=device,
+    )
+
+
+class TaskDistribution:
+    """The distribution of the task that each resetting row draws (uniform by default).
+
+    Used by :class:`TaskWorld` (over the world's tasks) and by the sketch layers (over the
+    tasks of their sketch table). The host provides ``task_names``, ``num_envs``, ``device``
+    and ``rng`` (a ``torch.Generator``) and calls :meth:`_init_task_probs` once those exist.
     """
 
-    _rows_only_reset = False
-    _pending_rows: torch.Tensor | None = None
-    _spares: dict | None = None
-    _spare_misses = 0
+    task_names: list[str]
+    _task_probs: torch.Tensor
 
-    def _begin_step(self) -> bool:
-        """Called at the start of each step: drops an unused spare; returns whether making
-        spares still pays."""
-        if self._spares is not None:
-            self._spare_misses += 1
-            self._spares = None
-        return self._spare_misses < 3
+    def _init_task_probs(self) -> None:
+        n = len(self.task_names)
+        self._task_probs = torch.full((n,), 1.0 / n, device=self.device)
 
-    def _observe_step(self, world, done: torch.Tensor, want_spares: bool) -> dict:
-        """The step's observation (``self._observe``); where rows are done and ``world`` can
-        make spares, from ``world._world_observe_with_spares`` with the spares kept for the
-        merge that follows."""
-        if want_spares and world._spares_useful and bool(done.any()):
-            pair = world._world_observe_with_spares()
-            if pair is not None:
-                obs = self._observe(world_obs=pair[0])
-                self._spares = {k: (obs[k], obs[k]._version, v) for k, v in pair[1].items()}
-                return obs
-        return self._observe()
+    @property
+    def task_probs(self) -> torch.Tensor:
+        """Distribution of the task given to each resetting row; set it between batches."""
+        return self._task_probs
 
-    def reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        self._rows_only_reset = tensordict is not None
-        try:
-            return super().reset(tensordict, **kwargs)
-        finally:
-            self._rows_only_reset = False
-            self._pending_rows = None
+    @task_probs.setter
+    def task_probs(self, probs: torch.Tensor | Sequence[float]) -> None:
+        self._task_probs = check_probs(probs, len(self.task_names), "task_probs").to(self.device)
 
-    def _reset_output(self, rows: torch.Tensor) -> TensorDictBase:
-        """Reset output: the reset rows only when the caller's merge allows it, else all rows."""
-        if self._rows_only_reset and rows.numel() < self.num_envs:
-            self._pending_rows, obs, batch = rows, self._observe(rows), torch.Size([rows.numel()])
-        else:
-            obs, batch = self._observe(), self.batch_size
-        zeros = torch.zeros((*batch, 1), dtype=torch.bool, device=self.device)
-        return TensorDict(
-            {**obs, "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()},
-            batch_size=batch,
-            device=self.device,
-        )
+    def draw_tasks(self, n: int) -> torch.Tensor:
+        """Draws ``n`` task indices from :attr:`task_probs` with ``self.rng``."""
+        return sample_tasks(self._task_probs, n, self.rng)
 
-    def _reset_proc_data(self, tensordict, tensordict_reset):
-        rows, self._pending_rows = self._pending_rows, None
-        if rows is None:
-            return super()._reset_proc_data(tensordict, tensordict_reset)
-        keys = list(tensordict_reset.keys(True, True))
-        present = set(tensordict.keys(True, True))
-        if not all(k in present for k in keys):  # nothing to merge into: the full output
-            self._rows_only_reset = False
-            return super()._reset_proc_data(tensordict, self._reset_output(rows))
-        tensordict.pop("_reset", None)
-        spares, self._spares = self._spares or {}, None
-        used = False
-        for key in keys:
-            cur, new = tensordict.get(key), tensordict_reset.get(key)
-            spare = spares.get(key)
-            if spare is not None and spare[0] is cur and spare[1] == cur._version:
-                tensordict.set(key, spare[2].index_copy_(0, rows, new))
-                used = True
-            else:
-                tensordict.set(key, cur.index_copy(0, rows, new))
-        if spares:
-            self._spare_misses = 0 if used else self._spare_misses + 1
-        return tensordict
+    def tasks_for(self, rows: torch.Tensor, tensordict: TensorDictBase | None) -> torch.Tensor:
+        """Task of each resetting row: the reset input's ``"task"`` if given, else drawn.
+
+        Args:
+            rows: long indices of the rows being reset.
+            tensordict: the reset input (or ``None``).
+
+        Returns:
+            long ``(len(rows),)`` task indices.
+
+        Raises:
+            ValueError: a given task outside ``0..len(task_names) - 1``.
+        """
+        if tensordict is not None and "task" in tensordict.keys():
+            task = tensordict.get("task").reshape(self.num_envs).to(self.device)[rows].long()
+            if task.numel() and (task.min() < 0 or task.max() >= len(self.task_names)):
+                raise ValueError(
+                    f"task {task.tolist()} outside 0..{len(self.task_names) - 1} ({self.task_names})"
+                )
+            return task
+        return self.draw_tasks(rows.numel())
 
 
-class TaskWorld(RowResetMixin, EnvBase):
-    """Base class of the batched task worlds (crafting, maze, cliff).
+class TaskWorld(TaskDistribution, RowResetMixin, EnvBase):
+    """Base class of the batched task worlds (crafting, maze, cliff): the world contract.
+
+    A world implements :meth:`world_observation_specs`, :meth:`reset_rows`, :meth:`advance`,
+    :meth:`goal` and :meth:`observe`, and may override :meth:`failed`, :meth:`reward`,
+    :meth:`validate_action` and :meth:`observe_with_spares`. The base owns the task and step
+    counters, the generator, the task distribution, the specs of the task and done entries,
+    ``_reset`` and one stand-alone ``_step`` for every world.
 
     Args:
         task_names: the world's task names, in task-index order.
-        n_actions: number of world actions ``|A|``.
+        n_actions: number of world actions ``|A|`` (the action dimension of a continuous one).
         batch_size: number of envs, ``[n]`` with ``n >= 1``.
         device: where every state tensor lives.
         max_steps: time limit of the stand-alone world (``truncated`` after it).
@@ -169,7 +211,8 @@ class TaskWorld(RowResetMixin, EnvBase):
     """
 
     batch_locked = True
-    _spares_useful = False  # worlds with _world_observe_with_spares set it where it pays
+    #: whether :meth:`observe_with_spares` pays (set by worlds that implement it)
+    spares_useful: bool = False
 
     def __init__(
         self,
@@ -194,19 +237,7 @@ class TaskWorld(RowResetMixin, EnvBase):
         self.rng.manual_seed(0 if seed is None else int(seed))
         self.task = torch.zeros(self.num_envs, dtype=torch.long, device=device)
         self.steps = torch.zeros(self.num_envs, dtype=torch.long, device=device)
-        self._task_probs = torch.full(
-            (len(self.task_names),), 1.0 / len(self.task_names), device=device
-        )
-
-    # ------------------------------------------------------------------ task distribution
-    @property
-    def task_probs(self) -> torch.Tensor:
-        """Distribution of the task given to each resetting row (uniform by default)."""
-        return self._task_probs
-
-    @task_probs.setter
-    def task_probs(self, probs: torch.Tensor | Sequence[float]) -> None:
-        self._task_probs = check_probs(probs, len(self.task_names), "task_probs").to(self.device)
+        self._init_task_probs()
 
     def task_index(self, name: str) -> int:
         """Index of the task called ``name``."""
@@ -217,13 +248,14 @@ class TaskWorld(RowResetMixin, EnvBase):
 
     # ------------------------------------------------------------------ runtime state
     _state_names: tuple[str, ...] = ("task", "steps")
+    _state_attrs: Mapping[str, str] = {}  # state key -> attribute, where the two differ
 
     def runtime_state(self) -> dict[str, torch.Tensor]:
         """Every tensor of the running worlds and the generator state (for exact resumption).
 
         Pass it back with ``env.reset(restore=state)`` (also through ``Collector.reset``).
         """
-        state = {name: getattr(self, name).clone() for name in self._state_names}
+        state = {n: getattr(self, self._state_attrs.get(n, n)).clone() for n in self._state_names}
         state["rng"] = self.rng.get_state()
         state["task_probs"] = self._task_probs.clone()
         return state
@@ -231,58 +263,125 @@ class TaskWorld(RowResetMixin, EnvBase):
     def load_runtime_state(self, state: dict[str, torch.Tensor]) -> None:
         """Restores :meth:`runtime_state` output (shapes must match this env's)."""
         for name in self._state_names:
-            cur, new = getattr(self, name), state.get(name)
+            attr = self._state_attrs.get(name, name)
+            cur, new = getattr(self, attr), state.get(name)
             if new is None or new.shape != cur.shape:
                 raise ValueError(
                     f"runtime state {name!r} has shape {None if new is None else tuple(new.shape)}, "
                     f"expected {tuple(cur.shape)}"
                 )
-            setattr(self, name, new.to(device=cur.device, dtype=cur.dtype).clone())
+            setattr(self, attr, new.to(device=cur.device, dtype=cur.dtype).clone())
         self.rng.set_state(state["rng"])
         self._task_probs = state["task_probs"].to(self.device).clone()
 
-    # ------------------------------------------------------------------ hooks
-    def _world_observation_specs(self) -> dict[str, TensorSpec]:
-        raise NotImplementedError
+    # ------------------------------------------------------------------ the contract
+    def world_observation_specs(self) -> dict[str, TensorSpec]:
+        """Specs of the world's own observation entries (without ``"task"``).
 
-    def _reset_rows(
-        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None
+        Returns:
+            key -> spec with leading batch shape ``(B,)``, matching :meth:`observe`.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define world_observation_specs")
+
+    def reset_rows(
+        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None = None
     ) -> None:
-        raise NotImplementedError
+        """Starts new episodes in rows ``rows`` for the world tasks ``task`` (world state only).
 
-    def _advance(self, action: torch.Tensor, active: torch.Tensor | None) -> None:
-        raise NotImplementedError
+        Args:
+            rows: long indices of the rows to reset.
+            task: long world task index of each of those rows.
+            tensordict: the reset input; it may carry explicit layouts (``"layout"``).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define reset_rows")
 
-    def _goal(self) -> torch.Tensor:
-        raise NotImplementedError
+    def advance(self, action: torch.Tensor, active: torch.Tensor | None = None) -> None:
+        """Applies ``action`` in the rows where ``active`` is true; other rows stay as they are.
 
-    def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        raise NotImplementedError
+        Args:
+            action: the world action of every row, as :meth:`validate_action` returns it.
+            active: bool ``(B,)``, the rows that act; ``None``: every row.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define advance")
 
-    def _observe(
-        self, rows: torch.Tensor | None = None, world_obs: dict[str, torch.Tensor] | None = None
-    ) -> dict[str, torch.Tensor]:
-        task = self.task if rows is None else self.task[rows]
-        world_obs = self._world_observe(rows) if world_obs is None else world_obs
-        return {**world_obs, "task": task.clone()}
+    def goal(self) -> torch.Tensor:
+        """The goal predicate of each row's task in its current state.
 
-    def _world_observe_with_spares(
+        Returns:
+            bool ``(B,)``.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define goal")
+
+    def failed(self) -> torch.Tensor:
+        """An irrecoverable failure in each row (it terminates the episode: the cliff's fall).
+
+        Returns:
+            bool ``(B,)``; by default all false.
+        """
+        return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+
+    def reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
+        """The world's reward for the last :meth:`advance`.
+
+        Args:
+            goal: bool ``(B,)``, where the goal reward is paid (the goal, or the goal at the
+                sketch's end).
+            failed: bool ``(B,)``, where failure is charged.
+
+        Returns:
+            float ``(B,)``; by default ``goal.float()`` (reward 1 at the goal, paper §4.2).
+        """
+        return goal.float()
+
+    def observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The world's own observation (no ``"task"``), matching :meth:`world_observation_specs`.
+
+        Args:
+            rows: long indices of the rows to observe; ``None``: every row.
+
+        Returns:
+            key -> tensor with leading dimension ``len(rows)`` (or ``B``).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define observe")
+
+    def observe_with_spares(
         self,
     ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]] | None:
-        """Optional hook: the full observation and, for some of its keys, a second copy made
-        in the same pass (cheaper than copying later); ``None`` where the world has none."""
+        """The full observation and, for some of its keys, a second copy made in the same pass
+        (cheaper than copying later), used by partial resets (see :mod:`.resets`).
+
+        Returns:
+            ``(observation, spares)``, or ``None`` where the world makes none (the default).
+        """
         return None
 
-    # ------------------------------------------------------------------ helpers for subclasses
-    def check_actions(self, action: torch.Tensor, n: int) -> torch.Tensor:
-        """Returns ``action`` as long ``(B,)``, raising on values outside ``0..n-1``."""
-        if action.shape != self.batch_size:
-            action = action.reshape(self.batch_size)
-        lo, hi = torch.aminmax(action)
-        if lo < 0 or hi >= n:
-            bad = action[(action < 0) | (action >= n)][0].item()
-            raise ValueError(f"action {bad} is outside the action space: expected 0..{n - 1}")
-        return action.long()
+    def validate_action(self, action: torch.Tensor) -> torch.Tensor:
+        """Checks the world's action (by default a discrete one over ``n_actions``).
+
+        Args:
+            action: the ``"action"`` entry of the step input.
+
+        Returns:
+            the action as :meth:`advance` takes it (here long ``(B,)``).
+
+        Raises:
+            ValueError: naming the bad value and the valid range.
+        """
+        return check_discrete_action(action, self.n_actions, self.batch_size)
+
+    def start_episodes(
+        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None = None
+    ) -> None:
+        """Starts new episodes: :meth:`reset_rows`, then the rows' task and step counters.
+
+        Args:
+            rows: long indices of the rows to reset.
+            task: long world task index of each of those rows.
+            tensordict: the reset input (see :meth:`reset_rows`).
+        """
+        self.reset_rows(rows, task, tensordict)
+        self.task[rows] = task
+        self.steps[rows] = 0
 
     def reset_rows_from(self, tensordict: TensorDictBase | None) -> torch.Tensor:
         """Row indices that ``tensordict``'s ``"_reset"`` mask selects (all rows if absent)."""
@@ -291,22 +390,18 @@ class TaskWorld(RowResetMixin, EnvBase):
             return mask.nonzero().squeeze(-1)
         return torch.arange(self.num_envs, device=self.device)
 
-    def tasks_for(self, rows: torch.Tensor, tensordict: TensorDictBase | None) -> torch.Tensor:
-        """World task of each resetting row: the input's ``"task"`` if given, else sampled."""
-        if tensordict is not None and "task" in tensordict.keys():
-            task = tensordict.get("task").reshape(self.num_envs).to(self.device)[rows].long()
-            if task.numel() and (task.min() < 0 or task.max() >= len(self.task_names)):
-                raise ValueError(
-                    f"task {task.tolist()} outside 0..{len(self.task_names) - 1} ({self.task_names})"
-                )
-            return task
-        return sample_tasks(self._task_probs, rows.numel(), self.rng)
+    def _observe(
+        self, rows: torch.Tensor | None = None, world_obs: dict[str, torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
+        task = self.task if rows is None else self.task[rows]
+        world_obs = self.observe(rows) if world_obs is None else world_obs
+        return {**world_obs, "task": task.clone()}
 
     # ------------------------------------------------------------------ EnvBase
     def _make_specs(self) -> None:
         B = self.batch_size
         self.observation_spec = Composite(
-            **self._world_observation_specs(),
+            **self.world_observation_specs(),
             task=Categorical(len(self.task_names), shape=B, dtype=torch.long, device=self.device),
             shape=B,
             device=self.device,
@@ -329,30 +424,20 @@ class TaskWorld(RowResetMixin, EnvBase):
             return self._reset_output(torch.arange(self.num_envs, device=self.device))
         rows = self.reset_rows_from(tensordict)
         if rows.numel():
-            task = self.tasks_for(rows, tensordict)
-            self._reset_rows(rows, task, tensordict)
-            self.task[rows] = task
-            self.steps[rows] = 0
+            self.start_episodes(rows, self.tasks_for(rows, tensordict), tensordict)
         return self._reset_output(rows)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = self.check_actions(tensordict.get("action"), self.n_actions)
+        action = self.validate_action(tensordict.get("action"))
         want_spares = self._begin_step()
-        self._advance(action, None)
+        self.advance(action, None)
         self.steps += 1
-        terminated = self._goal().unsqueeze(-1)
-        truncated = (self.steps >= self.max_steps).unsqueeze(-1) & ~terminated
-        return TensorDict(
-            {
-                **self._observe_step(self, terminated | truncated, want_spares),
-                "reward": terminated.float(),
-                "done": terminated | truncated,
-                "terminated": terminated,
-                "truncated": truncated,
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        goal, failed = self.goal(), self.failed()
+        terminated = goal | failed
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        reward = self.reward(goal, failed)
+        obs = self._observe_step(self, terminated | truncated, want_spares)
+        return step_output(obs, reward, terminated, truncated, self.batch_size, self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is not None:

@@ -548,7 +548,7 @@ class CliffEnv(TaskWorld):
             -1.0, 1.0, shape=(*self.batch_size, N_MOTORS), dtype=torch.float32, device=self.device
         )
 
-    def _world_observation_specs(self) -> dict[str, TensorSpec]:
+    def world_observation_specs(self) -> dict[str, TensorSpec]:
         return {
             "observation": Unbounded(
                 shape=(*self.batch_size, self.obs_dim), dtype=self.obs_dtype, device=self.device
@@ -642,8 +642,8 @@ class CliffEnv(TaskWorld):
         return tiles, total + 1, tile_dir
 
     # ------------------------------------------------------------------ TaskWorld hooks
-    def _reset_rows(
-        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None
+    def reset_rows(
+        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None = None
     ) -> None:
         rows, task = rows.cpu(), task.cpu()
         n, L = rows.numel(), self.rules.max_sketch_len
@@ -701,7 +701,7 @@ class CliffEnv(TaskWorld):
             )
         return v
 
-    def check_actions(self, action: torch.Tensor, n: int | None = None) -> torch.Tensor:
+    def validate_action(self, action: torch.Tensor) -> torch.Tensor:
         """Returns ``action`` as float ``(B, 8)`` clipped to ``[-1, 1]`` (MuJoCo's ctrlrange).
 
         Raises:
@@ -719,7 +719,7 @@ class CliffEnv(TaskWorld):
             raise ValueError(f"action holds {bad}: expected finite motor torques in [-1, 1]")
         return action.clamp(-1.0, 1.0)
 
-    def _advance(self, action: torch.Tensor, active: torch.Tensor | None) -> None:
+    def advance(self, action: torch.Tensor, active: torch.Tensor | None = None) -> None:
         """``frame_skip`` physics steps of the active rows with torques ``action`` (B, 8)."""
         self.step_reward.zero_()
         if active is None:
@@ -755,11 +755,11 @@ class CliffEnv(TaskWorld):
             reward = reward - self.ctrl_cost * (a**2).sum(-1)
         self.step_reward[rows_t] = (reward + self.alive_bonus).float()
 
-    def _goal(self) -> torch.Tensor:
+    def goal(self) -> torch.Tensor:
         """Torso over the goal tile (the last tile of the path)."""
         return (self.tile_index == self.n_tiles - 1).to(self.device)
 
-    def _failed(self) -> torch.Tensor:
+    def failed(self) -> torch.Tensor:
         """The ant has fallen off the path (torso below ``fall_height``) or, with
         ``upright_min``, tipped over (the cosine of the torso's tilt below it)."""
         q = torch.from_numpy(self._state[:, self._qpos_at : self._qpos_at + 7])
@@ -770,7 +770,7 @@ class CliffEnv(TaskWorld):
             failed |= up < self.upright_min
         return failed.to(self.device)
 
-    def _reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
+    def reward(self, goal: torch.Tensor, failed: torch.Tensor) -> torch.Tensor:
         """Reward of the last step: progress (and control cost), goal bonus, fall penalty (and,
         with ``fall_forfeits_progress``, the episode's progress reward taken back)."""
         penalty = self.fall_penalty
@@ -780,7 +780,7 @@ class CliffEnv(TaskWorld):
         bonus = self.goal_bonus * goal.float() - penalty * failed.float()
         return self.step_reward.to(self.device) + bonus
 
-    def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         rows = None if rows is None else rows.cpu()
         st = torch.from_numpy(self._state if rows is None else self._state[rows.numpy()])
         qpos = st[:, self._qpos_at : self._qvel_at]
@@ -801,25 +801,6 @@ class CliffEnv(TaskWorld):
             1,
         )
         return {"observation": obs.to(device=self.device, dtype=self.obs_dtype)}
-
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = self.check_actions(tensordict.get("action"))
-        self._advance(action, None)
-        self.steps += 1
-        goal, failed = self._goal(), self._failed()
-        terminated = (goal | failed).unsqueeze(-1)
-        truncated = (self.steps >= self.max_steps).unsqueeze(-1) & ~terminated
-        return TensorDict(
-            {
-                **self._observe(),
-                "reward": self._reward(goal, failed).unsqueeze(-1),
-                "done": terminated | truncated,
-                "terminated": terminated,
-                "truncated": truncated,
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
 
     # ------------------------------------------------------------------ explicit state
     def physics_state(self) -> TensorDict:
@@ -851,7 +832,7 @@ class CliffEnv(TaskWorld):
             >>> q = env.physics_state()["qpos"]
             >>> q[:, 2] = -5.0  # below the tiles
             >>> env.set_physics_state(q)
-            >>> bool(env._failed()[0])
+            >>> bool(env.failed()[0])
             True
         """
         rows = torch.arange(self.num_envs) if rows is None else torch.as_tensor(rows).reshape(-1)

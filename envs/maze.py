@@ -591,7 +591,7 @@ class MazeEnv(TaskWorld):
 
     State (per row): ``pos`` the agent's cell id ``x * stride + y``; ``codes`` ``(2 D,)`` one
     code per door slot (``cell`` locked, ``G + cell`` open) and per key slot (``2 G + cell``),
-    unused slots ``ZERO``; ``goal`` the goal room id ``gx * ry_max + gy``; ``rooms`` the board
+    unused slots ``ZERO``; ``goal_room`` the goal room id ``gx * ry_max + gy``; ``rooms`` the board
     size in rooms. The codes index the sensor table directly, see :meth:`_build_tables`.
 
     Examples:
@@ -604,6 +604,7 @@ class MazeEnv(TaskWorld):
     """
 
     _state_names = ("task", "steps", "pos", "codes", "goal", "rooms")
+    _state_attrs = {"goal": "goal_room"}  # the checkpoint key stays "goal"
 
     def __init__(
         self,
@@ -651,7 +652,7 @@ class MazeEnv(TaskWorld):
         B, D, dev = self.num_envs, self.max_doors, self.device
         self.pos = torch.full((B,), self._cell(1, 1), dtype=torch.long, device=dev)
         self.codes = torch.full((B, 2 * D), self.ZERO, dtype=torch.long, device=dev)
-        self.goal = torch.zeros(B, dtype=torch.long, device=dev)
+        self.goal_room = torch.zeros(B, dtype=torch.long, device=dev)
         self.rooms = torch.ones(B, 2, dtype=torch.long, device=dev)
         self._make_specs()
 
@@ -784,14 +785,14 @@ class MazeEnv(TaskWorld):
         self._task_end = torch.tensor([t.rooms[-1] for t in r.tasks], dtype=torch.long)
 
     # ------------------------------------------------------------------ TaskWorld hooks
-    def _world_observation_specs(self) -> dict[str, TensorSpec]:
+    def world_observation_specs(self) -> dict[str, TensorSpec]:
         return {
             "observation": Unbounded(
                 shape=(*self.batch_size, self.obs_dim), dtype=self.obs_dtype, device=self.device
             )
         }
 
-    def _world_observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def observe(self, rows: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         pos, codes = self.pos, self.codes
         if rows is not None:
             pos, codes = pos[rows], codes[rows]
@@ -803,10 +804,10 @@ class MazeEnv(TaskWorld):
             obs = self._feat.index_select(0, at.view(-1)).view(*at.shape, -1).sum(1)
         return {"observation": obs if obs.dtype == self.obs_dtype else obs.to(self.obs_dtype)}
 
-    def _goal(self) -> torch.Tensor:
-        return self._room.take(self.pos) == self.goal
+    def goal(self) -> torch.Tensor:
+        return self._room.take(self.pos) == self.goal_room
 
-    def _advance(self, action: torch.Tensor, active: torch.Tensor | None) -> None:
+    def advance(self, action: torch.Tensor, active: torch.Tensor | None = None) -> None:
         if active is not None:
             action = torch.where(active, action, NOOP)
         D, G = self.max_doors, self.G
@@ -821,8 +822,8 @@ class MazeEnv(TaskWorld):
             keys.masked_fill_(hit, self.ZERO)
             doors.add_(hit * G)
 
-    def _reset_rows(
-        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None
+    def reset_rows(
+        self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None = None
     ) -> None:
         if tensordict is not None and "layout" in tensordict.keys():
             self._load_layout(rows, task, tensordict.get("layout"))
@@ -856,7 +857,7 @@ class MazeEnv(TaskWorld):
         key_codes = torch.where(locked, keys + 2 * G, Z)
         self.codes[rows] = torch.cat([door_codes, pad, key_codes, pad], 1)
         self.pos[rows] = start
-        self.goal[rows] = goal
+        self.goal_room[rows] = goal
         self.rooms[rows] = torch.stack([rx, ry], 1)
 
     def _load_layout(self, rows: torch.Tensor, task: torch.Tensor, layout: TensorDictBase) -> None:
@@ -901,7 +902,7 @@ class MazeEnv(TaskWorld):
         dev = self.device
         self.pos[rows] = self._cell(pos[:, 0], pos[:, 1]).to(dev)
         self.codes[rows] = codes.to(dev)
-        self.goal[rows] = (goal[:, 0] * self.max_rooms[1] + goal[:, 1]).to(dev)
+        self.goal_room[rows] = (goal[:, 0] * self.max_rooms[1] + goal[:, 1]).to(dev)
         self.rooms[rows] = rooms.to(dev)
 
     # ------------------------------------------------------------------ layouts & rendering
@@ -921,7 +922,7 @@ class MazeEnv(TaskWorld):
             {
                 "rooms": self.rooms.clone(),
                 "agent_pos": xy(self.pos, torch.ones_like(self.pos, dtype=torch.bool)),
-                "goal_room": torch.stack([self.goal // RY, self.goal % RY], -1),
+                "goal_room": torch.stack([self.goal_room // RY, self.goal_room % RY], -1),
                 "doors": xy(door_cell, door != Z),
                 "keys": xy(key_cell, key != Z),
             },

@@ -31,8 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 # The only place that names import paths and constructor arguments: a refactor that moves
 # them edits this block, never the workloads or the digests.
 def _api():
-    from torchrl_sketch import SketchEnv
     from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
+
+    from torchrl_sketch import SketchEnv
     from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 
     return SketchEnv, ContinuousSketchEnv, CraftEnv, MazeEnv, CliffEnv

@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 import behaviour_lock as lock
+import pytest
 
 RECORDED = json.loads(lock.LOCK_FILE.read_text())
 

@@ -24,18 +24,24 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from torchrl_sketch.envs.base import RowResetMixin, TaskWorld, check_probs, sample_tasks
+from torchrl_sketch.envs.base import (
+    RowResetMixin,
+    TaskDistribution,
+    TaskWorld,
+    check_discrete_action,
+    step_output,
+)
 
 __all__ = ["SketchEnv", "REWARD_MODES"]
 
 REWARD_MODES = ("goal", "sketch_end")
 
 
-class SketchEnv(RowResetMixin, EnvBase):
+class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
     """Sketch-augmented MDP over a batched task world.
 
     Args:
@@ -145,19 +151,10 @@ class SketchEnv(RowResetMixin, EnvBase):
         self.sketch_step = torch.zeros(B, dtype=torch.long, device=dev)
         self.subtask_steps = torch.zeros(B, dtype=torch.long, device=dev)
         self.steps = torch.zeros(B, dtype=torch.long, device=dev)
-        self._task_probs = torch.full((n_tasks,), 1.0 / n_tasks, device=dev)
+        self._init_task_probs()
         self._make_specs()
 
     # ------------------------------------------------------------------ task distribution
-    @property
-    def task_probs(self) -> torch.Tensor:
-        """Distribution of the task given to each resetting row; set it between batches."""
-        return self._task_probs
-
-    @task_probs.setter
-    def task_probs(self, probs: torch.Tensor | Sequence[float]) -> None:
-        self._task_probs = check_probs(probs, len(self.task_names), "task_probs").to(self.device)
-
     @property
     def rng(self) -> torch.Generator:
         return self.world.rng
@@ -200,7 +197,7 @@ class SketchEnv(RowResetMixin, EnvBase):
         sketch = self.sketch_table[task]
         pointer = torch.minimum(step, self.sketch_len[task] - 1)
         return {
-            **(self.world._world_observe(rows) if world_obs is None else world_obs),
+            **(self.world.observe(rows) if world_obs is None else world_obs),
             "task": task.clone(),
             "sketch": sketch,
             "sketch_step": step.clone(),
@@ -237,18 +234,8 @@ class SketchEnv(RowResetMixin, EnvBase):
             return self._reset_output(torch.arange(self.num_envs, device=self.device))
         rows = self.world.reset_rows_from(tensordict)
         if rows.numel():
-            if tensordict is not None and "task" in tensordict.keys():
-                task = tensordict.get("task").reshape(self.num_envs).to(self.device)[rows].long()
-                if task.min() < 0 or task.max() >= len(self.task_names):
-                    raise ValueError(
-                        f"task {task.tolist()} outside 0..{len(self.task_names) - 1} ({self.task_names})"
-                    )
-            else:
-                task = sample_tasks(self._task_probs, rows.numel(), self.rng)
-            world_task = self.world_task[task]
-            self.world._reset_rows(rows, world_task, tensordict)
-            self.world.task[rows] = world_task
-            self.world.steps[rows] = 0
+            task = self.tasks_for(rows, tensordict)
+            self.world.start_episodes(rows, self.world_task[task], tensordict)
             self.task[rows] = task
             self.sketch_step[rows] = 0
             self.subtask_steps[rows] = 0
@@ -256,15 +243,15 @@ class SketchEnv(RowResetMixin, EnvBase):
         return self._reset_output(rows)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = self.world.check_actions(tensordict.get("action"), self.n_actions)
+        action = check_discrete_action(tensordict.get("action"), self.n_actions, self.batch_size)
         want_spares = self._begin_step()
         stop = (action == self.stop_action) | (self.subtask_steps >= self.max_subtask_steps)
-        self.world._advance(action, ~stop)
+        self.world.advance(action, ~stop)
         self.steps += 1
         self.subtask_steps = torch.where(stop, 0, self.subtask_steps + 1)
         self.sketch_step += stop
         ended = self.sketch_step >= self.sketch_len[self.task]
-        goal = self.world._goal()
+        goal = self.world.goal()
         if self.reward_on == "goal":
             reward = goal
             terminated = goal | ended
@@ -272,17 +259,8 @@ class SketchEnv(RowResetMixin, EnvBase):
             reward = ended & goal
             terminated = ended
         truncated = (self.steps >= self.max_steps) & ~terminated
-        return TensorDict(
-            {
-                **self._observe_step(self.world, terminated | truncated, want_spares),
-                "reward": reward.float().unsqueeze(-1),
-                "done": (terminated | truncated).unsqueeze(-1),
-                "terminated": terminated.unsqueeze(-1),
-                "truncated": truncated.unsqueeze(-1),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        obs = self._observe_step(self.world, terminated | truncated, want_spares)
+        return step_output(obs, reward, terminated, truncated, self.batch_size, self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         self.world._set_seed(seed)

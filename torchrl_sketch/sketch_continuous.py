@@ -14,10 +14,10 @@ A subpolicy over ``A+`` is then a Bernoulli STOP head and a density over ``A`` (
 ``log p(stop) + (1 - stop) log p(a | go)``).
 
 Worlds may pay more than the goal reward (SPEC §5: progress, a goal bonus, a fall penalty).
-Such a world implements, besides the ``TaskWorld`` hooks, ``_failed()`` (bool ``(B,)``: an
-irrecoverable failure, which terminates) and ``_reward(pay, failed)`` (float ``(B,)``: its
-reward for the last step, given where the layer pays the goal). Worlds without them get the
-goal reward of :class:`SketchEnv`. Because the reward is then shaped, the observation also
+Such a world overrides the ``TaskWorld`` hooks ``failed()`` (bool ``(B,)``: an irrecoverable
+failure, which terminates) and ``reward(pay, failed)`` (float ``(B,)``: its reward for the last
+step, given where the layer pays the goal); the defaults (never failed, ``pay.float()``) give
+the goal reward of :class:`SketchEnv`. Because the reward is then shaped, the observation also
 holds ``success`` (bool): the 0/1 reward :class:`SketchEnv` would pay at this step (the goal in
 ``"goal"`` mode, the goal at the sketch's end in ``"sketch_end"`` mode): task completion for
 curricula and evaluation.
@@ -29,10 +29,10 @@ import math
 from collections.abc import Mapping, Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Binary, Categorical, Composite
 
-from torchrl_sketch.envs.base import TaskWorld
+from torchrl_sketch.envs.base import TaskWorld, step_output
 from torchrl_sketch.sketch import SketchEnv
 
 __all__ = ["ContinuousSketchEnv"]
@@ -141,35 +141,26 @@ class ContinuousSketchEnv(SketchEnv):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         world = self.world
-        action = world.check_actions(tensordict.get("action"))
+        action = world.validate_action(tensordict.get("action"))
         chosen = self._stop_input(tensordict)
         stop = chosen | (self.subtask_steps >= self.max_subtask_steps)
-        world._advance(action, ~stop)
+        world.advance(action, ~stop)
         self.steps += 1
         self.subtask_steps = torch.where(stop, 0, self.subtask_steps + 1)
         self.sketch_step += stop
         ended = self.sketch_step >= self.sketch_len[self.task]
-        goal = world._goal()
-        failed = world._failed() if hasattr(world, "_failed") else torch.zeros_like(goal)
+        goal = world.goal()
+        failed = world.failed()
         if self.reward_on == "goal":
             pay, terminated = goal, goal | ended | failed
         else:
             pay, terminated = ended & goal, ended | failed
         charged = failed | (ended & ~pay) if self.quit_is_failure else failed
-        reward = world._reward(pay, charged) if hasattr(world, "_reward") else pay.float()
+        reward = world.reward(pay, charged)
         if self.quit_penalty:
             quits = chosen & ended & ~pay & ~failed
             reward = reward - self.quit_penalty * quits.to(reward.dtype)
         self.success = pay.clone()
         truncated = (self.steps >= self.max_steps) & ~terminated
-        return TensorDict(
-            {
-                **self._observe(),
-                "reward": reward.float().unsqueeze(-1),
-                "done": (terminated | truncated).unsqueeze(-1),
-                "terminated": terminated.unsqueeze(-1),
-                "truncated": truncated.unsqueeze(-1),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        obs = self._observe()
+        return step_output(obs, reward, terminated, truncated, self.batch_size, self.device)

@@ -23,7 +23,7 @@ try:
         write_frames,
     )
 except ImportError:  # not installed: import from the source tree
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
     from envs.render import (
         AGENT_GLYPHS,
         BACKGROUND_COLOR,

@@ -1,4 +1,4 @@
-"""Scalar reference implementation of the crafting world, written from SPEC section 3.
+"""Scalar reference implementation of the crafting world (arXiv 1611.01796, §4.2; appendix).
 
 This is a deliberately slow, plain-Python (standard library only) transcription of
 the rules of the crafting world ("Modular Multitask RL with Policy Sketches",
@@ -96,7 +96,7 @@ class ScalarCraft:
     # ------------------------------------------------------------------ generator
     @classmethod
     def generate(cls, goal, rng, max_steps=100):
-        """Random scenario for `goal` (SPEC section 3, "Scenario for a goal").
+        """Random scenario for `goal` (the authors' released code's scenario for a goal).
 
         "Uniformly random empty cell" is rng.choice over the empty cells listed
         x-major (x outer, y inner).

@@ -11,7 +11,7 @@ import yaml
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 from torchrl_sketch.envs import CraftEnv, load_craft_rules, parse_craft_map
-from torchrl_sketch.envs.craft import default_rules_path
+from torchrl_sketch.envs.rules import default_rules_path
 
 from torchrl_sketch import SketchEnv
 
@@ -207,7 +207,7 @@ def test_device_follows_the_argument():
 
 # ---------------------------------------------------------------------- bad input
 def rules_dict():
-    with open(default_rules_path()) as f:
+    with open(default_rules_path("craft")) as f:
         return yaml.safe_load(f)
 
 

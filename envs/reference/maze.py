@@ -1,4 +1,4 @@
-"""Scalar reference implementation of the maze world ("light world"), written from SPEC section 4.
+"""Scalar reference implementation of the maze world ("light world", arXiv 1611.01796, §4.2).
 
 A deliberately slow, plain-Python (standard library only) transcription of the rules, one env,
 one cell and one step at a time: the yardstick for the batched ``MazeEnv``.
@@ -69,7 +69,7 @@ class ScalarMaze:
     # ------------------------------------------------------------------ generator
     @classmethod
     def generate(cls, route, rng, max_steps=100):
-        """A random board for ``route`` (SPEC section 4), drawn with ``rng`` (random.Random)."""
+        """A random board for ``route`` (the generator of the authors' released code), drawn with ``rng`` (random.Random)."""
         rooms = [(0, 0)]
         for c in route:
             dx, dy = LETTERS[c]

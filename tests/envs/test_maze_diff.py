@@ -1,4 +1,4 @@
-"""Differential test: the batched MazeEnv against the scalar reference (tests/scalar_maze.py).
+"""Differential test: the batched MazeEnv against the scalar reference (torchrl_sketch.envs.reference.maze).
 
 Both step identical boards with identical actions; observations, rewards and done flags must be
 equal at every step, through locked and open doors, key pick-ups, goals, time limits, auto-resets
@@ -13,9 +13,9 @@ import random
 
 import pytest
 import torch
-from scalar_maze import ROOM, ScalarMaze
 from tensordict import TensorDict
 from torchrl_sketch.envs import MazeEnv
+from torchrl_sketch.envs.reference.maze import ROOM, ScalarMaze
 
 B = 32
 STEPS_PER_SEED = 100

@@ -11,7 +11,7 @@ import yaml
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 from torchrl_sketch.envs import MazeEnv, load_maze_rules, parse_maze_map
-from torchrl_sketch.envs.maze import default_rules_path
+from torchrl_sketch.envs.rules import default_rules_path
 
 from torchrl_sketch import SketchEnv
 
@@ -316,7 +316,7 @@ def test_rgb_and_ansi_rendering():
 
 # ---------------------------------------------------------------------- bad input
 def rules_dict():
-    with open(default_rules_path()) as f:
+    with open(default_rules_path("maze")) as f:
         return yaml.safe_load(f)
 
 

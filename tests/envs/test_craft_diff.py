@@ -1,4 +1,4 @@
-"""Differential test: the batched CraftEnv against the scalar reference (tests/scalar_craft.py).
+"""Differential test: the batched CraftEnv against the scalar reference (torchrl_sketch.envs.reference.craft).
 
 Both backends of the batched world (tensor code and compiled kernels) are checked. Both step
 the same layouts with the same random actions; observations, rewards and done flags
@@ -11,9 +11,9 @@ import random
 
 import pytest
 import torch
-from scalar_craft import KINDS, ScalarCraft
 from tensordict import TensorDict
 from torchrl_sketch.envs import CraftEnv
+from torchrl_sketch.envs.reference.craft import KINDS, ScalarCraft
 
 B = 24
 STEPS_PER_SEED = 120

@@ -1,4 +1,4 @@
-"""The crafting world's compiled kernels (envs/craft_kernels.py) against its tensor code.
+"""The crafting world's compiled kernels (envs/craft/kernels.py) against its tensor code.
 
 Same seed, same actions: both backends must give the same data bit for bit, through the
 stand-alone world, the sketch layer (STOP leaves a row untouched), partial resets, explicit
@@ -11,7 +11,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 from test_craft_diff import random_layout
-from torchrl_sketch.envs import CraftEnv, craft_kernels
+from torchrl_sketch.envs import CraftEnv
+from torchrl_sketch.envs.craft import kernels as craft_kernels
 
 from torchrl_sketch import SketchEnv
 

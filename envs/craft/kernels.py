@@ -8,9 +8,10 @@ move/craft/grab rules touch only the row's own state. Rows are split in chunks o
 thread pool (the kernels release the GIL), one chunk per torch intra-op thread.
 
 Both kernels read the same lookup tables as the tensor code (built in
-``CraftEnv._build_tables``), so the two paths cannot drift apart: ``tests/test_craft_kernels.py``
-steps both side by side and ``tests/test_craft_diff.py`` checks each against the scalar
-reference.
+``tables.build_tables``), so the two paths cannot drift apart: ``tests/envs/test_craft_kernels.py``
+steps both side by side and ``tests/envs/test_craft_diff.py`` checks each against the scalar
+reference world (:mod:`torchrl_sketch.envs.reference.craft`). With ``emit_index`` the kernel
+also scans the freshly written row, still in L1, for its non-zero entries.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import torch
 
 try:  # numba is a dependency, but the tensor path works without it
@@ -65,7 +67,7 @@ if HAVE_NUMBA:
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _observe_rows(
         lo, hi, obs, spare, has_spare, rows, grid, pos, dirs, inv, coarse_block, ring_feat,
-        window, n_interior, n_kinds, inv_at,
+        window, n_interior, n_kinds, inv_at, has_index, index, value, index_spare, value_spare,
     ):  # fmt: skip
         K = n_kinds
         coarse_at = 25 * K
@@ -90,6 +92,18 @@ if HAVE_NUMBA:
                 o[inv_at + k] = inv[r, k]
             if has_spare:  # the row is still in L1: a second copy costs its write only
                 spare[i, :] = o
+            if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
+                m = 0
+                for j in range(o.shape[0]):
+                    if o[j] != 0:
+                        index[i, m] = j
+                        value[i, m] = o[j]
+                        m += 1
+                index[i, m:] = 0
+                value[i, m:] = 0
+                if has_spare:
+                    index_spare[i, :] = index[i]
+                    value_spare[i, :] = value[i]
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _advance_rows(
@@ -134,20 +148,37 @@ if HAVE_NUMBA:
 
 
 def observe(env, rows: torch.Tensor | None, spare: bool = False):
-    """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``;
-    with ``spare``, also a second tensor with the same values, written in the same pass."""
+    """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``
+    (``"observation"``, and with ``env.emit_index`` its non-zeros); with ``spare``, also a
+    second tensor per key with the same values, written in the same pass."""
     if rows is None:
         rows = env._all_rows
     n = rows.numel()
-    obs = torch.empty(n, env.obs_dim, dtype=env.obs_dtype)
-    copy = torch.empty_like(obs) if spare else obs  # not written without ``spare``
+    out = {"observation": torch.empty(n, env.obs_dim, dtype=env.obs_dtype)}
+    if env.emit_index:
+        out["observation_index"] = torch.empty(n, env.index_width, dtype=torch.long)
+        out["observation_value"] = torch.empty(n, env.index_width, dtype=torch.float32)
+    copy = {k: torch.empty_like(v) for k, v in out.items()} if spare else out
     if n:
+        no_index = np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0), dtype=np.float32)
+        index, value = (
+            (out["observation_index"].numpy(), out["observation_value"].numpy())
+            if env.emit_index
+            else no_index
+        )
+        index_copy, value_copy = (
+            (copy["observation_index"].numpy(), copy["observation_value"].numpy())
+            if env.emit_index
+            else no_index
+        )
         _run(
-            _observe_rows, n, obs.numpy(), copy.numpy(), spare, rows.numpy(), env.grid.numpy(),
-            env.pos.numpy(), env.dir.numpy(), env.inv.numpy(), env._coarse_block.numpy(),
-            env._ring_feat.numpy(), env._window.numpy(), env.n_interior, env.n_kinds, env._inv_at,
+            _observe_rows, n, out["observation"].numpy(), copy["observation"].numpy(), spare,
+            rows.numpy(), env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
+            env._coarse_block.numpy(), env._ring_feat.numpy(), env._window.numpy(),
+            env.n_interior, env.n_kinds, env._inv_at, env.emit_index, index, value, index_copy,
+            value_copy,
         )  # fmt: skip
-    return (obs, copy) if spare else obs
+    return (out, copy) if spare else out
 
 
 def advance(env, action: torch.Tensor, active: torch.Tensor | None) -> None:

@@ -165,7 +165,7 @@ def test_every_env_stands_on_its_own_tiles_in_one_batched_call():
     for row in range(4):
         teleport(world, east, z=0.7, row=row)
     for _ in range(20):
-        world._advance(zeros(world), None)
+        world.advance(zeros(world), None)
     z = world.physics_state()["qpos"][:, 2]
     assert (z[[0, 2]] > 0.2).all(), z  # standing on their tile
     assert (z[[1, 3]] < world.fall_height).all(), z  # nothing under them: falling
@@ -294,8 +294,8 @@ def test_tipping_over_counts_as_a_fall_when_asked_and_the_alive_bonus_is_paid():
         q[0, 2] = 0.6
         q[0, 3:7] = torch.tensor([0.0, 1.0, 0.0, 0.0])  # upside down (180 degrees about x)
         world.set_physics_state(q[:1], rows=[0])
-        assert bool(world._failed()[0]) == fails
-        assert not bool(world._failed()[1])
+        assert bool(world.failed()[0]) == fails
+        assert not bool(world.failed()[1])
         before = world.progress[1].item()
         out, td = step(env, td, stop=0)
         nxt = out["next"]
@@ -467,7 +467,7 @@ def test_bad_actions_and_worlds_are_refused():
     with pytest.raises(ValueError, match="stop=2 is not a STOP flag"):
         env.step(td)
     with pytest.raises(ValueError, match=r"action of shape \(2, 3\)"):
-        world.check_actions(torch.zeros(2, 3))
+        world.validate_action(torch.zeros(2, 3))
     with pytest.raises(TypeError, match="CraftEnv has a discrete action"):
         ContinuousSketchEnv(CraftEnv(batch_size=[1]))
     bad = TensorDict(
@@ -540,7 +540,7 @@ def test_offscreen_rgb_with_egl():
 def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
     """benchmarks/env_throughput.py --env cliff: the table and the headline line, with the
     batched world and the mj_step reference both timed after the same untimed warm-up."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     import env_throughput as bench
 
     world = CliffEnv(batch_size=[2], seed=0, n_threads=1)
@@ -562,7 +562,7 @@ def test_cliff_throughput_benchmark_times_both_loops_after_the_warmup(capsys):
 
 def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
     """benchmarks/cliff_open_floor.yaml (the learner check): one 20 m tile east of the start."""
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "cliff_open_floor.yaml"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "cliff_open_floor.yaml"
     rules = load_cliff_rules(path)
     assert [(t.name, t.sketch) for t in rules.tasks] == [("east", ("east",))]
     env = CliffEnv(batch_size=[2], rules=rules, seed=0, n_threads=1)
@@ -572,4 +572,4 @@ def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
     q = env.physics_state()["qpos"]
     q[:, 0] = torch.tensor([9.9, 10.1])  # just short of the goal tile, and just on it
     env.set_physics_state(q)
-    assert env._goal().tolist() == [False, True]
+    assert env.goal().tolist() == [False, True]
