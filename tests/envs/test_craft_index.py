@@ -1,0 +1,121 @@
+"""The crafting world's non-zero feature indices (``CraftEnv(emit_index=True)``)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+from torchrl_sketch.envs import CraftEnv
+from torchrl_sketch.envs.craft import kernels
+
+from torchrl_sketch import SketchEnv
+
+BACKENDS = ["torch"] + (["numba"] if kernels.HAVE_NUMBA else [])
+KEYS = ("observation", "observation_index", "observation_value")
+
+
+def dense_from_index(index: torch.Tensor, value: torch.Tensor, dim: int) -> torch.Tensor:
+    """Scatters ``(index, value)`` rows back into dense float32 rows of width ``dim``."""
+    return torch.zeros(index.shape[0], dim).scatter_add_(1, index, value)
+
+
+def check_index(env: CraftEnv, td: TensorDict) -> None:
+    """Index and value reproduce the dense observation exactly, in ascending column order."""
+    obs = td["observation"].reshape(-1, env.obs_dim)
+    index = td["observation_index"].reshape(-1, env.index_width)
+    value = td["observation_value"].reshape(-1, env.index_width)
+    assert index.dtype == torch.long and value.dtype == torch.float32
+    assert torch.equal(dense_from_index(index, value, env.obs_dim), obs.float())
+    nnz = (obs != 0).sum(1)
+    assert int(nnz.max()) <= env.index_width
+    slot = torch.arange(env.index_width)[None, :]
+    used = slot < nnz[:, None]
+    assert torch.equal(value != 0, used)  # the non-zeros first, then padding
+    assert (index[~used] == 0).all()
+    rows, cols = obs.nonzero(as_tuple=True)
+    assert torch.equal(index[used], cols)  # nonzero()'s order: by row, columns ascending
+    assert torch.equal(value[used], obs[rows, cols].float())
+
+
+def test_index_width_is_the_bound_of_the_non_zeros():
+    env = CraftEnv(batch_size=[1], seed=0, emit_index=True)
+    ring = env._ring_feat.shape[1]
+    assert env.index_width == 25 + env.n_interior + ring + env.n_kinds + 1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_index_and_value_reproduce_the_observation(backend: str):
+    env = CraftEnv(batch_size=[16], seed=2, backend=backend, emit_index=True, max_steps=7)
+    td = env.reset()
+    check_index(env, td)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(30):  # resets every 7 steps: partial-reset merges (and spares) included
+        td["action"] = torch.randint(0, env.n_actions, (16,), generator=g)
+        data, td = env.step_and_maybe_reset(td)
+        check_index(env, data["next"])
+        check_index(env, td)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_grid_packed_full_stays_within_the_width(backend: str):
+    env = CraftEnv(batch_size=[2], seed=0, backend=backend, emit_index=True)
+    r = env.rules
+    kinds = [k for k in range(r.n_kinds) if k != r.kind(r.boundary)]
+    grid = torch.full((2, 10, 10), r.kind(r.boundary), dtype=torch.long)
+    for x in range(1, 9):
+        for y in range(1, 9):  # every interior cell a different kind from its neighbours
+            grid[:, x, y] = kinds[(x * 8 + y) % len(kinds)]
+    pos = torch.tensor([[1, 1], [5, 4]])
+    grid[0, 1, 1] = grid[1, 5, 4] = -1  # the agent's own cell is empty
+    layout = TensorDict(
+        {
+            "grid": grid,
+            "agent_pos": pos,
+            "agent_dir": torch.tensor([0, 3]),
+            "inventory": torch.arange(1, r.n_kinds + 1).float().expand(2, -1),
+        },
+        batch_size=[2],
+    )
+    td = env.reset(TensorDict({"layout": layout}, batch_size=[2]))
+    check_index(env, td)
+    nnz = (td["observation"] != 0).sum(1)
+    assert int(nnz.min()) > env.index_width - 30  # a tight case, not an empty one
+
+
+def test_both_backends_emit_identical_tensors():
+    if not kernels.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    a, b = (
+        CraftEnv(batch_size=[32], seed=1, backend=be, emit_index=True, max_steps=5)
+        for be in ("numba", "torch")
+    )
+    ta, tb = a.reset(), b.reset()
+    g = torch.Generator().manual_seed(3)
+    for _ in range(25):
+        action = torch.randint(0, 5, (32,), generator=g)
+        ta["action"], tb["action"] = action, action.clone()
+        da, ta = a.step_and_maybe_reset(ta)
+        db, tb = b.step_and_maybe_reset(tb)
+        for k in KEYS:
+            assert torch.equal(da["next", k], db["next", k]), k
+            assert torch.equal(ta[k], tb[k]), k
+
+
+@pytest.mark.parametrize("batch", [1, 8])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_specs_hold_with_emit_index(backend: str, batch: int):
+    env = CraftEnv(batch_size=[batch], seed=0, backend=backend, emit_index=True)
+    spec = env.observation_spec
+    assert spec["observation_index"].shape == (batch, env.index_width)
+    assert spec["observation_index"].space.high.max() == env.obs_dim - 1
+    check_env_specs(env)
+    check_env_specs(
+        SketchEnv(CraftEnv(batch_size=[batch], seed=0, backend=backend, emit_index=True))
+    )
+
+
+def test_emit_index_is_off_by_default():
+    env = CraftEnv(batch_size=[2], seed=0)
+    assert set(env.reset().keys()) == {"observation", "task", "done", "terminated", "truncated"}
+    assert "observation_index" not in env.observation_spec.keys()
