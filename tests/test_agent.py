@@ -138,7 +138,7 @@ def test_trainer_per_step_critic_reads_the_sketch_step():
             agent={"critic_per_step": True, "critic_hidden": [8]}, collector={"max_updates": 2}
         )
     )
-    assert mlp.critic.in_keys == ["observation", "task", "sketch_step"]
+    assert mlp.critic.in_keys == ["observation_index", "observation_value", "task", "sketch_step"]
     before = [p.detach().clone() for p in mlp.critic.parameters()]
     assert mlp.train()["updates"] == 2
     assert any(not torch.equal(a, b) for a, b in zip(before, mlp.critic.parameters()))
