@@ -1,0 +1,56 @@
+"""Curriculum (Algorithm 2) and its ablations."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_sketch.curriculum import CurriculumSampler
+
+
+def test_curriculum_probabilities_and_length_bound():
+    cur = CurriculumSampler([2, 2, 3, 5], r_good=0.8, window=10, min_episodes=5)
+    assert cur.l_max == 2
+    assert torch.allclose(cur.probs(), torch.tensor([0.5, 0.5, 0.0, 0.0]))
+    cur.record(torch.tensor([0] * 5), torch.tensor([1.0, 1.0, 1.0, 1.0, 0.0]))  # r_hat 0.8
+    cur.record(torch.tensor([1] * 4), torch.tensor([1.0, 1.0, 0.0, 0.0]))  # r_hat 0.5
+    w = torch.tensor([1 - 0.8 + 0.01, 1 - 0.5 + 0.01, 0, 0])
+    assert torch.allclose(cur.probs(), w / w.sum())
+    assert cur.l_max == 2  # task 1 has 4 < 5 episodes and r_hat 0.5
+    cur.record(torch.tensor([1] * 6), torch.ones(6))  # task 1: 8 of its last 10 -> 0.8
+    assert cur.r_hat[1].item() == pytest.approx(0.8)
+    assert cur.l_max == 3  # min r_hat over active = 0.8 >= r_good: advance
+    cur.record(torch.tensor([2] * 10), torch.ones(10))
+    assert cur.l_max == 5  # length 4 has no task: skipped
+    assert cur.probs()[3] > 0
+
+
+def test_curriculum_does_not_advance_below_r_good_and_ablations():
+    cur = CurriculumSampler([1, 2], r_good=0.8, window=10, min_episodes=10)
+    cur.record(torch.zeros(10, dtype=torch.long), torch.tensor([1.0] * 7 + [0.0] * 3))
+    assert cur.l_max == 1
+    flat = CurriculumSampler([1, 2, 3], length_bound=False, weighting=False)
+    assert torch.allclose(flat.probs(), torch.full((3,), 1 / 3))
+    state = cur.state_dict()
+    other = CurriculumSampler([1, 2], window=10, min_episodes=10)
+    other.load_state_dict(state)
+    assert torch.equal(other.r_hat, cur.r_hat)
+    with pytest.raises(ValueError, match="does not fit"):
+        CurriculumSampler([1, 3], window=10, min_episodes=10).load_state_dict(state)
+
+
+def test_curriculum_reads_episodes_from_collected_batches():
+    cur = CurriculumSampler([2, 2], window=4, min_episodes=1)
+    batch = TensorDict(
+        {
+            "task": torch.tensor([[0, 0, 1]]),
+            "next": {
+                "done": torch.tensor([[[False], [True], [True]]]),
+                "reward": torch.tensor([[[0.0], [1.0], [0.0]]]),
+            },
+        },
+        batch_size=[1, 3],
+    )
+    assert cur.update(batch) == 2
+    assert cur.r_hat.tolist() == [1.0, 0.0]

@@ -1,0 +1,64 @@
+"""Discrete subpolicies routed by symbol: gradients, routing, the sparse first layer, the API by name."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from helpers import with_nonzeros
+from tensordict import TensorDict
+
+from torchrl_sketch.modules.policy import SketchPolicy
+
+SYMBOLS = ["a", "b", "c"]
+
+
+@pytest.mark.parametrize("first_layer", ["dense", "sparse"])
+def test_routing_gives_no_gradient_to_other_subpolicies(first_layer):
+    torch.manual_seed(0)
+    policy = SketchPolicy(SYMBOLS, 10, 4, hidden=8, first_layer=first_layer)
+    obs = (torch.rand(32, 10) > 0.6).float()
+    td = TensorDict({"observation": obs, "symbol": torch.full((32,), 1)}, batch_size=[32])
+    policy(with_nonzeros(td))["logits"].pow(2).sum().backward()
+    m = policy.stack
+    for p in (m.w1, m.b1, m.w2, m.b2):
+        assert p.grad[1].abs().sum() > 0
+        assert p.grad[0].abs().sum() == 0 and p.grad[2].abs().sum() == 0
+
+
+def test_routing_matches_each_subpolicy_alone_and_sparse_equals_dense():
+    torch.manual_seed(1)
+    dense = SketchPolicy(SYMBOLS, 12, 5, hidden=16)
+    sparse = SketchPolicy(SYMBOLS, 12, 5, hidden=16, first_layer="sparse")
+    sparse.load_state_dict(dense.state_dict())
+    obs = (torch.rand(50, 12) > 0.5).float() * torch.randint(1, 3, (50, 12))
+    sym = torch.randint(0, 3, (50,))
+    td = TensorDict({"observation": obs, "symbol": sym}, batch_size=[50])
+    out = dense(td.clone())["logits"]
+    m = dense.stack
+    for i in range(50):
+        s = sym[i]
+        h = torch.relu(obs[i] @ m.w1[s] + m.b1[s])
+        assert torch.allclose(out[i], h @ m.w2[s] + m.b2[s], atol=1e-5)
+    assert sparse.in_keys == ["observation_index", "observation_value", "symbol"]
+    assert torch.allclose(sparse(with_nonzeros(td.clone()))["logits"], out, atol=1e-5)
+    padded = sparse(with_nonzeros(td.clone(), width=12))["logits"]  # padding adds exactly 0
+    assert torch.equal(padded, sparse(with_nonzeros(td.clone()))["logits"])
+    assert torch.allclose(m.b2[:, -1], torch.full((3,), -3.0))  # STOP bias
+
+
+def test_subpolicies_save_load_freeze(tmp_path):
+    a, b = SketchPolicy(SYMBOLS, 6, 3, hidden=4), SketchPolicy(SYMBOLS, 6, 3, hidden=4)
+    a.save_subpolicies(tmp_path / "subs.pt", ["b"])
+    b.load_subpolicies(tmp_path / "subs.pt")
+    assert torch.equal(b.subpolicy_state("b")["w1"], a.subpolicy_state("b")["w1"])
+    assert not torch.equal(b.subpolicy_state("a")["w1"], a.subpolicy_state("a")["w1"])
+    b.freeze("a", "c")
+    td = TensorDict(
+        {"observation": torch.rand(9, 6), "symbol": torch.arange(9) % 3}, batch_size=[9]
+    )
+    b(td)["logits"].sum().backward()
+    assert b.stack.w1.grad[0].abs().sum() == 0 and b.stack.w1.grad[1].abs().sum() > 0
+    with pytest.raises(ValueError, match="unknown symbol 'z'"):
+        b.freeze("z")
+    with pytest.raises(ValueError, match=r"holds no subpolicy for \['c'\]"):
+        b.load_subpolicies(tmp_path / "subs.pt", ["c"])
