@@ -6,7 +6,7 @@ plain-Python scalar worlds the batched ones are checked against.
 """
 
 from .base import TaskWorld, step_output
-from .cliff import CliffEnv, CliffRules, CliffTask, load_cliff_rules
+from .cliff import CliffEnv, CliffReward, CliffRules, CliffTask, load_cliff_rules
 from .craft import CraftEnv, CraftRules, CraftTask, load_craft_rules, parse_craft_map
 from .maze import MazeEnv, MazeRules, MazeTask, load_maze_rules, parse_maze_map
 
@@ -19,6 +19,7 @@ __all__ = [
     "load_craft_rules",
     "parse_craft_map",
     "CliffEnv",
+    "CliffReward",
     "CliffRules",
     "CliffTask",
     "load_cliff_rules",

@@ -41,14 +41,16 @@ def _api():
 
 def _cliff(batch: int, seed: int, shaped: bool):
     """The cliff world with default rewards, or with every reward term switched on."""
+    from torchrl_sketch.envs import CliffReward
+
     _, _, _, _, CliffEnv = _api()
     if not shaped:
         return CliffEnv(batch_size=[batch], seed=seed, n_threads=1)
-    return CliffEnv(
-        batch_size=[batch], seed=seed, n_threads=1, progress_reward=60.0, alive_bonus=1.0,
-        ctrl_cost=0.5, goal_bonus=100.0, fall_penalty=3.0, upright_min=0.0, center_cost=5.0,
+    reward = CliffReward(
+        progress=60.0, alive=1.0, ctrl=0.5, goal=100.0, fall=3.0, center=5.0,
         fall_forfeits_progress=True,
     )  # fmt: skip
+    return CliffEnv(batch_size=[batch], seed=seed, n_threads=1, reward=reward, upright_min=0.0)
 
 
 def _train(overrides: list[str]) -> dict:

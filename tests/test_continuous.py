@@ -275,7 +275,7 @@ def test_trainer_two_updates_on_cliff(tmp_path):
     threads = torch.get_num_threads()
     try:
         t = Trainer(cliff_cfg(checkpoint={"every": 1}), run_dir=tmp_path)
-        assert isinstance(t.env, ContinuousSketchEnv) and t.env.world.progress_reward == 0.2
+        assert isinstance(t.env, ContinuousSketchEnv) and t.env.world.reward_config.progress == 0.2
         before = [p.detach().clone() for p in t.params]
         summary = t.train()
         assert summary["updates"] == 2 and summary["frames"] == 64

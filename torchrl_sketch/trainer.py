@@ -33,7 +33,7 @@ from torchrl_sketch.continuous import (
 )
 from torchrl_sketch.critic import critic_steps, make_critic, value_group
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
+from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv
 from torchrl_sketch.loss import SketchActorCriticLoss
 from torchrl_sketch.policy import SketchPolicy, make_actor
 from torchrl_sketch.sketch import SketchEnv
@@ -54,10 +54,14 @@ FORMAT_VERSION = 1
 ENVS: dict[str, Callable[..., Any]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
 # world options read from the env config when set (the other worlds take none of them)
 WORLD_OPTIONS: dict[str, tuple[str, ...]] = {
-    "cliff": ("n_threads", "frame_skip", "progress_reward", "goal_bonus", "fall_penalty",
-              "fall_height", "ctrl_cost", "upright_min", "alive_bonus", "fall_forfeits_progress",
-              "center_cost"),
+    "cliff": ("n_threads", "frame_skip", "fall_height", "upright_min"),
     "craft": ("backend",),
+}  # fmt: skip
+# the cliff's reward config keys -> the fields of CliffReward (until a typed env.reward group)
+CLIFF_REWARD_KEYS = {
+    "progress_reward": "progress", "goal_bonus": "goal", "fall_penalty": "fall",
+    "ctrl_cost": "ctrl", "alive_bonus": "alive", "center_cost": "center",
+    "fall_forfeits_progress": "fall_forfeits_progress",
 }  # fmt: skip
 AGENTS = ("modular",)
 OPTIMIZERS = ("rmsprop", "adam")
@@ -78,6 +82,9 @@ def make_world(cfg: Mapping, batch: int, seed: int) -> CraftEnv | MazeEnv | Clif
     dtype = getattr(torch, _get(cfg, "env.obs_dtype", "float32"))
     options = {k: _get(cfg, f"env.{k}") for k in WORLD_OPTIONS.get(name, ())}
     options = {k: v for k, v in options.items() if v is not None}
+    if name == "cliff":
+        reward = {new: _get(cfg, f"env.{old}") for old, new in CLIFF_REWARD_KEYS.items()}
+        options["reward"] = CliffReward(**{k: v for k, v in reward.items() if v is not None})
     return ENVS[name](
         batch_size=[batch], rules=_get(cfg, "env.rules"), seed=seed, obs_dtype=dtype, **options
     )

@@ -14,8 +14,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
-from torchrl_sketch.envs import CliffEnv, CraftEnv, load_cliff_rules
-from torchrl_sketch.envs import cliff as cliff_module
+from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, load_cliff_rules
+from torchrl_sketch.envs.cliff import render as cliff_render
 
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 
@@ -252,15 +252,15 @@ def test_falling_terminates_with_the_penalty():
             break
     nxt = out["next"]
     assert nxt["terminated"][0].item() and not nxt["truncated"][0].item()
-    assert nxt["reward"][0].item() == -world.fall_penalty  # progress is held off the path
+    assert nxt["reward"][0].item() == -world.reward_config.fall  # progress is held off the path
     assert not nxt["success"][0].item()
     assert world.physics_state()["qpos"][0, 2].item() < world.fall_height
 
 
 @pytest.mark.parametrize("forfeit", [False, True])
 def test_a_fall_can_take_back_the_progress_reward_of_the_episode(forfeit: bool):
-    world = CliffEnv(batch_size=[2], seed=0, progress_reward=5.0, fall_penalty=0.5,
-                     fall_forfeits_progress=forfeit)  # fmt: skip
+    reward = CliffReward(progress=5.0, fall=0.5, fall_forfeits_progress=forfeit)
+    world = CliffEnv(batch_size=[2], seed=0, reward=reward)
     env = ContinuousSketchEnv(world)
     td = reset_task(env, env.task_names.index("path 1"), [3, 1, 1])  # east, 4 tiles
     teleport(world, (3.5, 0.3))  # a teleport is no progress: nothing to take back either
@@ -287,7 +287,7 @@ def test_a_fall_can_take_back_the_progress_reward_of_the_episode(forfeit: bool):
 
 def test_tipping_over_counts_as_a_fall_when_asked_and_the_alive_bonus_is_paid():
     for upright_min, fails in ((None, False), (0.0, True), (-1.0, False)):
-        world = CliffEnv(batch_size=[2], seed=0, upright_min=upright_min, alive_bonus=0.25)
+        world = CliffEnv(batch_size=[2], seed=0, upright_min=upright_min, reward={"alive": 0.25})
         env = ContinuousSketchEnv(world)
         td = env.reset()
         q = world.physics_state()["qpos"]
@@ -301,7 +301,7 @@ def test_tipping_over_counts_as_a_fall_when_asked_and_the_alive_bonus_is_paid():
         nxt = out["next"]
         assert bool(nxt["terminated"][0]) == fails
         assert not nxt["terminated"][1]  # the upright ant: progress plus the bonus
-        progress = world.progress_reward * (world.progress[1].item() - before)
+        progress = world.reward_config.progress * (world.progress[1].item() - before)
         assert nxt["reward"][1].item() == pytest.approx(progress + 0.25, abs=1e-5)
     with pytest.raises(ValueError, match=r"upright_min=2"):
         CliffEnv(batch_size=[1], upright_min=2)
@@ -326,7 +326,10 @@ def test_reaching_the_goal_tile_terminates_with_the_bonus():
     out, td = step(env, td, stop=0)
     nxt = out["next"]
     assert nxt["terminated"].tolist() == [[True], [False]]
-    bonus = world.goal_bonus + world.progress_reward * (world.progress[0] - prev[0]).item()
+    bonus = (
+        world.reward_config.goal
+        + world.reward_config.progress * (world.progress[0] - prev[0]).item()
+    )
     assert nxt["reward"][0].item() == pytest.approx(bonus, abs=1e-6)
     assert nxt["success"].tolist() == [True, False]
     # stand-alone world: the same goal terminates with the bonus
@@ -372,7 +375,7 @@ def test_stop_leaves_the_ant_and_the_cap_forces_it():
 
 @pytest.mark.parametrize("quit_is_failure", [False, True])
 def test_quitting_the_sketch_can_be_charged_as_a_failure(quit_is_failure: bool):
-    world = CliffEnv(batch_size=[2], seed=0, fall_penalty=0.7)
+    world = CliffEnv(batch_size=[2], seed=0, reward=CliffReward(fall=0.7))
     env = ContinuousSketchEnv(world, quit_is_failure=quit_is_failure)
     td = env.reset(TensorDict({"task": torch.tensor([0, 0])}, batch_size=[2]))  # 1 symbol
     td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([1, 0])
@@ -432,7 +435,7 @@ def test_the_distance_to_the_centre_line_turns_at_the_corner_tile():
 
 
 def test_center_cost_charges_the_change_of_the_distance_to_the_centre_line():
-    worlds = [CliffEnv(batch_size=[1], seed=3, center_cost=c) for c in (0.0, 10.0)]
+    worlds = [CliffEnv(batch_size=[1], seed=3, reward=CliffReward(center=c)) for c in (0.0, 10.0)]
     rewards, dists = [], []
     for world in worlds:
         td = reset_task(world, world.task_names.index("path 1"), [3, 1, 1])  # east, 4 tiles
@@ -451,8 +454,8 @@ def test_center_cost_charges_the_change_of_the_distance_to_the_centre_line():
 
 @pytest.mark.parametrize("bad", [-0.5, float("nan")])
 def test_a_negative_or_non_finite_center_cost_is_refused(bad: float):
-    with pytest.raises(ValueError, match="center_cost"):
-        CliffEnv(batch_size=[1], seed=0, center_cost=bad)
+    with pytest.raises(ValueError, match="center"):
+        CliffEnv(batch_size=[1], seed=0, reward=CliffReward(center=bad))
 
 
 # ---------------------------------------------------------------------------------- bad input
@@ -485,7 +488,7 @@ def test_missing_gl_backend_gives_a_clear_error(monkeypatch):
     def no_gl(*args, **kwargs):
         raise AttributeError("'NoneType' object has no attribute 'glGetError'")
 
-    monkeypatch.setattr(cliff_module.mujoco, "Renderer", no_gl)
+    monkeypatch.setattr(cliff_render.mujoco, "Renderer", no_gl)
     monkeypatch.setenv("MUJOCO_GL", "osmesa")
     env = CliffEnv(batch_size=[1], seed=0)
     env.reset()
