@@ -1,10 +1,8 @@
 """Compiled CPU kernels of the crafting world (numba), bit-for-bit the tensor code's results.
 
-The tensor code of :class:`~torchrl_sketch.envs.CraftEnv` runs on any device; on the CPU its
-cost is that of ~30 small tensor ops a step, each a pass over the batch, and of an observation
-built by scattering ~100 ones per row into a zeroed 1024-wide row. These kernels fuse a step
-into one pass per row: the observation row is zeroed and filled while it sits in L1, and the
-move/craft/grab rules touch only the row's own state. Rows are split in chunks over a small
+These kernels fuse a step of :class:`~torchrl_sketch.envs.CraftEnv` into one pass per row: the
+observation row is zeroed and filled while it sits in L1, and the move/craft/grab rules touch
+only the row's own state (see ``docs/experiments_worlds.md`` for why). Rows are split in chunks over a small
 thread pool (the kernels release the GIL), one chunk per torch intra-op thread.
 
 Both kernels read the same lookup tables as the tensor code (built in

@@ -1,4 +1,4 @@
-# Cliff world paths (SPEC §5; Andreas, Klein & Levine 2017, appendix, "Cliff environment").
+# Cliff world paths (Andreas, Klein & Levine 2017, arXiv 1611.01796, appendix, "Cliff environment").
 #
 # Format:
 #   tile_size:       side of one square tile, in metres (the path is one tile wide).

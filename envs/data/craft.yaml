@@ -1,4 +1,4 @@
-# Crafting world rules and tasks (SPEC §3; Andreas, Klein & Levine 2017, appendix).
+# Crafting world rules and tasks (Andreas, Klein & Levine 2017, arXiv 1611.01796, §4.2 and appendix).
 #
 # Format (every name below must be one of `kinds`):
 #   kinds:      the object kinds, in channel order (index = feature channel).

@@ -1,4 +1,4 @@
-# Maze world ("light world") rules and tasks (SPEC §4; Andreas, Klein & Levine 2017, §4.2 and
+# Maze world ("light world") rules and tasks (Andreas, Klein & Levine 2017, arXiv 1611.01796, §4.2 and
 # the appendix table of maze sketches).
 #
 # Coordinates: x grows to the right, y grows upward (as in the text maps, first line on top).

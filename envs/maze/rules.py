@@ -37,7 +37,7 @@ LETTERS = {"L": (-1, 0), "R": (1, 0), "U": (0, 1), "D": (0, -1)}
 N_GROUPS, N_SIDES = 3, 4  # sensor groups: locked doors, open doors, keys
 SENSOR_RANGE = 10.0  # a sensor reads max(0, 10 - distance) / 10
 OBS_DTYPES = (torch.float32, torch.float64, torch.float16, torch.bfloat16)
-EBAG_MIN = 1 << 14  # sensor lookups from which embedding_bag beats a gather and a sum
+EBAG_MIN = 1 << 14  # sensor lookups from which the sensors sum with embedding_bag
 
 
 # ---------------------------------------------------------------------------- rules

@@ -84,7 +84,7 @@ def build_generator_tables(env) -> None:
     centre cells of the rooms before them (-1 past the route's end); ``_cand_doors`` /
     ``_cand_keys`` every extra-door candidate (a room with a right and a lower neighbour,
     times the two directions), so that one uniform pick among them draws the room's x, its y
-    and the direction independently and uniformly, as SPEC §4 does.
+    and the direction independently and uniformly, as the authors' released code does.
     """
     r, S, RY = env.rules, env.stride, env.max_rooms[1]
     w1 = r.widen + 1

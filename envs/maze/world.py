@@ -171,8 +171,7 @@ class MazeEnv(TaskWorld):
         at = self._tab.take(codes + self._rowoff.take(pos)[:, None])
         if at.numel() >= EBAG_MIN:
             obs = F.embedding_bag(at, self._feat, mode="sum")
-        else:  # embedding_bag splits even a few rows over threads, slow on a busy machine
-            # (the sum here may differ from embedding_bag's in the last bit)
+        else:  # a gather and a sum for small batches (docs/experiments_worlds.md)
             obs = self._feat.index_select(0, at.view(-1)).view(*at.shape, -1).sum(1)
         return {"observation": obs if obs.dtype == self.obs_dtype else obs.to(self.obs_dtype)}
 
