@@ -11,11 +11,12 @@ defaults:
 
 env:
   n_envs: 32
-  progress_reward: 60.0     # per 3 m tile: Ant-v5's 20 per metre
-  alive_bonus: 1.0          # Ant-v5's healthy reward
-  ctrl_cost: 0.5            # Ant-v5's control cost
-  goal_bonus: 100.0         # the alive stream the goal ends: alive_bonus / (1 - gamma)
-  fall_penalty: 0.0         # a fall forfeits the alive bonus still to come
+  reward:
+    progress: 60.0          # per 3 m tile: Ant-v5's 20 per metre
+    alive: 1.0              # Ant-v5's healthy reward
+    ctrl: 0.5               # Ant-v5's control cost
+    goal: 100.0             # the alive stream the goal ends: alive / (1 - gamma)
+    fall: 0.0               # a fall forfeits the alive bonus still to come
   upright_min: 0.0          # an ant on its side has fallen
   quit_penalty: 50.0        # the ant's own STOP short of the goal
 agent:

@@ -15,7 +15,7 @@ def cliff_cfg(**over):
         "seed": 0,
         "threads": 1,
         "env": {"name": "cliff", "n_envs": 4, "n_threads": 1, "max_steps": 1000,
-                "max_subtask_steps": 500, "tasks": ["path 0", "path 4"], "progress_reward": 0.2},
+                "max_subtask_steps": 500, "tasks": ["path 0", "path 4"], "reward": {"progress": 0.2}},
         "agent": {"hidden": [16], "critic_hidden": [16]},
         "loss": {"clip_epsilon": 0.2, "lmbda": 0.95, "gamma": 0.99, "epochs": 2, "minibatches": 2,
                  "normalize_advantage": True},

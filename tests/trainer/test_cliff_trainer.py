@@ -21,7 +21,7 @@ def cliff_cfg(**over):
         "seed": 0,
         "threads": 1,
         "env": {"name": "cliff", "n_envs": 4, "n_threads": 1, "max_steps": 1000,
-                "max_subtask_steps": 500, "tasks": ["path 0", "path 4"], "progress_reward": 0.2},
+                "max_subtask_steps": 500, "tasks": ["path 0", "path 4"], "reward": {"progress": 0.2}},
         "agent": {"hidden": [16], "critic_hidden": [16]},
         "loss": {"clip_epsilon": 0.2, "lmbda": 0.95, "gamma": 0.99, "epochs": 2, "minibatches": 2,
                  "normalize_advantage": True},
@@ -58,7 +58,7 @@ def test_trainer_two_updates_on_cliff(tmp_path):
     threads = torch.get_num_threads()
     try:
         t = Trainer(cliff_cfg(checkpoint={"every": 1}), run_dir=tmp_path)
-        assert isinstance(t.env, ContinuousSketchEnv) and t.env.world.progress_reward == 0.2
+        assert isinstance(t.env, ContinuousSketchEnv) and t.env.world.reward_config.progress == 0.2
         before = [p.detach().clone() for p in t.params]
         summary = t.train()
         assert summary["updates"] == 2 and summary["frames"] == 64
@@ -173,7 +173,7 @@ def progress_rate(trainer, cfg, steps=150):
 def test_short_training_moves_the_ant_along_its_path():
     """~35 s of PPO on the single-segment path "east": the progress reward goes up."""
     cfg = cliff_cfg(
-        env={"n_envs": 16, "tasks": ["path 1"], "progress_reward": 1.0, "fall_penalty": 0.0},
+        env={"n_envs": 16, "tasks": ["path 1"], "reward": {"progress": 1.0, "fall": 0.0}},
         agent={"hidden": [64, 64], "critic_hidden": [64, 64], "stop_bias": -7.0},
         loss={"epochs": 10, "minibatches": 4, "entropy_coef": 0.0, "critic_coef": 0.5},
         optim={"max_grad_norm": 0.5},

@@ -16,7 +16,7 @@ from torchrl.collectors import Collector
 
 from torchrl_sketch.agents import reads_index
 from torchrl_sketch.curriculum import CurriculumSampler
-from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld
+from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
 from torchrl_sketch.sketch import SketchEnv
 from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
 from torchrl_sketch.trainer.config import Config, make_config
@@ -35,9 +35,7 @@ __all__ = [
 
 ENVS: dict[str, Callable[..., TaskWorld]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
 OPTIMIZERS = ("rmsprop", "adam")
-_CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min", "progress_reward",
-                  "goal_bonus", "fall_penalty", "ctrl_cost", "alive_bonus",
-                  "fall_forfeits_progress", "center_cost")  # fmt: skip
+_CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min")
 
 
 def as_config(cfg: Mapping | DictConfig) -> DictConfig:
@@ -51,7 +49,8 @@ def _world_options(env_cfg) -> dict[str, Any]:
     if env_cfg.name == "craft":
         return {"backend": env_cfg.backend}
     if env_cfg.name == "cliff":
-        return {k: env_cfg[k] for k in _CLIFF_OPTIONS}
+        reward = CliffReward(**OmegaConf.to_container(env_cfg.reward))
+        return {**{k: env_cfg[k] for k in _CLIFF_OPTIONS}, "reward": reward}
     return {}
 
 

@@ -16,12 +16,14 @@ typed config::
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields, make_dataclass
+from typing import Any, get_type_hints
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
+
+from torchrl_sketch.envs import CliffReward
 
 __all__ = [
     "Config",
@@ -50,6 +52,19 @@ class ConfigError(ValueError):
 
 
 # ---------------------------------------------------------------------------- worlds
+def _schema_of(cls: type, name: str) -> type:
+    """A mutable config schema with the fields, types and defaults of the frozen dataclass
+    ``cls``: the world's own table stays the one place that names each setting."""
+    hints = get_type_hints(cls)
+    return make_dataclass(
+        name, [(f.name, hints[f.name], field(default=f.default)) for f in fields(cls)]
+    )
+
+
+CliffRewardConfig = _schema_of(CliffReward, "CliffRewardConfig")
+CliffRewardConfig.__doc__ = "The cliff world's reward weights: the fields of ``CliffReward``."
+
+
 @dataclass
 class EnvConfig:
     """The world and its sketch layer (arXiv 1611.01796, §3)."""
@@ -91,13 +106,7 @@ class CliffEnvConfig(EnvConfig):
     frame_skip: int = 5  # physics steps per env step (as Gymnasium's Ant-v5)
     fall_height: float = -0.25  # torso height (m; tile tops at 0) below which the ant fell
     upright_min: float | None = None  # tilt cosine below which the ant has fallen; None: off
-    progress_reward: float = 0.1  # per tile of progress along the path
-    goal_bonus: float = 1.0  # reaching the goal tile (terminates)
-    fall_penalty: float = 1.0  # a fall (terminates)
-    ctrl_cost: float = 0.0  # weight of |a|^2
-    alive_bonus: float = 0.0  # per simulated env step
-    fall_forfeits_progress: bool = False  # a fall takes back the episode's progress reward
-    center_cost: float = 0.0  # shaping towards the path's centre line
+    reward: CliffRewardConfig = field(default_factory=lambda: CliffRewardConfig())
     quit_is_failure: bool = False  # a sketch ended by STOP short of the goal is a fall
     quit_penalty: float = 0.0  # charged when the agent's own STOP quits short of the goal
 
