@@ -1,4 +1,4 @@
-"""Modular agent on the cliff world's paths (paper §4.2, Fig. 2b; SPEC §5).
+"""Modular agent on the cliff world's paths (paper §4.2, Fig. 2b).
 
 Trains the continuous modular agent (``recipe=cliff``: clipped-Normal torques and a STOP head
 per direction symbol, PPO + GAE + Adam) until a target completion or a time budget, then

@@ -243,7 +243,7 @@ def mj_step_loop_rate(world, seconds: float, warmup: int = CLIFF_WARMUP) -> floa
 def cliff_main(args) -> None:
     from torchrl_sketch.envs import CliffEnv
 
-    from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+    from torchrl_sketch.sketch import ContinuousSketchEnv
 
     if args.batches is None:
         args.batches = [1, 64, 1024, 4096]  # the headline: the largest

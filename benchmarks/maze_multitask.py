@@ -1,4 +1,4 @@
-"""Modular agent on the 10 maze ("light world") route tasks (SPEC §4).
+"""Modular agent on the 10 maze ("light world") route tasks (paper §4.2).
 
 Trains with a Hydra recipe until a target completion or a time budget, then evaluates every
 task on at least 500 fresh episodes and prints the per-task table, the episodes used, the

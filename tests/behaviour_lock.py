@@ -34,7 +34,7 @@ def _api():
     from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv
 
     from torchrl_sketch import SketchEnv
-    from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+    from torchrl_sketch.sketch import ContinuousSketchEnv
 
     return SketchEnv, ContinuousSketchEnv, CraftEnv, MazeEnv, CliffEnv
 

@@ -20,7 +20,7 @@ tilted past that cosine (0: lying on its side, the usual point of no return: it 
 itself, so its episode ends there instead of idling to the time limit). ``truncated`` after
 ``max_steps``.
 
-The sketch layer for this world is :class:`torchrl_sketch.sketch_continuous.ContinuousSketchEnv`
+The sketch layer for this world is :class:`torchrl_sketch.sketch.ContinuousSketchEnv`
 (the continuous ``"action"`` plus a separate discrete ``"stop"``).
 """
 
@@ -54,7 +54,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
     Every row is one ant on its own path of tiles; see the module docstring for the MJCF, the
     observation layout and the reward. Stand-alone, the env pays the shaped reward and
     terminates at the goal or at a fall; wrap it in
-    :class:`torchrl_sketch.sketch_continuous.ContinuousSketchEnv` for the sketch-augmented MDP.
+    :class:`torchrl_sketch.sketch.ContinuousSketchEnv` for the sketch-augmented MDP.
 
     Args:
         batch_size: number of envs, ``[n]`` with ``n >= 1``.

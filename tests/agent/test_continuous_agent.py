@@ -19,7 +19,7 @@ from torchrl_sketch.modules import (
     make_critic,
 )
 from torchrl_sketch.objectives import ContinuousSketchLoss
-from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+from torchrl_sketch.sketch import ContinuousSketchEnv
 
 SYMBOLS = ["north", "east", "south", "west"]
 

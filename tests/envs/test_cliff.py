@@ -1,4 +1,4 @@
-"""Cliff world (SPEC §5): paths, physics batching, reward, termination, the sketch layer."""
+"""Cliff world (paper §4.2): paths, physics batching, reward, termination, the sketch layer."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from torchrl.envs.utils import check_env_specs
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, load_cliff_rules
 from torchrl_sketch.envs.cliff import render as cliff_render
 
-from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+from torchrl_sketch.sketch import ContinuousSketchEnv
 
 APPENDIX = {  # the paper's appendix, "Cliff environment"
     "path 0": ["north"], "path 1": ["east"], "path 2": ["south"], "path 3": ["west"],

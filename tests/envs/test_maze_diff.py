@@ -204,7 +204,7 @@ def test_batched_matches_scalar(seed: int):
 
 
 def test_scalar_and_batched_generators_agree_in_distribution():
-    """Same SPEC generator, two implementations: board sizes, door and key counts match."""
+    """Same generator, two implementations: board sizes, door and key counts match."""
     env = MazeEnv(batch_size=[4096], seed=0)
     rng = random.Random(0)
     stats = {"env": [], "ref": []}

@@ -10,7 +10,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+from torchrl_sketch.sketch import ContinuousSketchEnv
 from torchrl_sketch.trainer import CheckpointError, Trainer, make_sketch_env
 
 SYMBOLS = ["north", "east", "south", "west"]

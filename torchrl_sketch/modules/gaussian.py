@@ -2,7 +2,7 @@
 §4.2).
 
 In a continuous world ``A+ = A x {go, STOP}`` is two action entries (see
-:class:`~torchrl_sketch.sketch_continuous.ContinuousSketchEnv`): ``"action"`` (the torques,
+:class:`~torchrl_sketch.sketch.ContinuousSketchEnv`): ``"action"`` (the torques,
 ``[-1, 1]^d``) and ``"stop"`` (0/1). Each symbol ``b`` owns a subpolicy ``pi_b`` made of
 
 - a bounded Gaussian over the torques: ``a = clip(mu_b(s) + sigma_b * eps, -1, 1)``, the
@@ -184,7 +184,7 @@ class ContinuousSketchPolicy(SymbolRouted, TensorDictModule):
 
     Examples:
         >>> from torchrl_sketch.envs import CliffEnv
-        >>> from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+        >>> from torchrl_sketch.sketch import ContinuousSketchEnv
         >>> env = ContinuousSketchEnv(CliffEnv(batch_size=[4], seed=0))
         >>> policy = ContinuousSketchPolicy(env.symbols, 56, 8)
         >>> td = policy(env.reset())
@@ -301,7 +301,7 @@ class ContinuousSketchActor(TensorDictModuleBase):
 
     Examples:
         >>> from torchrl_sketch.envs import CliffEnv
-        >>> from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+        >>> from torchrl_sketch.sketch import ContinuousSketchEnv
         >>> env = ContinuousSketchEnv(CliffEnv(batch_size=[2], seed=0))
         >>> actor = ContinuousSketchActor(ContinuousSketchPolicy(env.symbols, 56, 8))
         >>> td = env.rollout(3, actor, break_when_any_done=False)

@@ -17,8 +17,7 @@ from torchrl.collectors import Collector
 from torchrl_sketch.agents import reads_index
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
-from torchrl_sketch.sketch import SketchEnv
-from torchrl_sketch.sketch_continuous import ContinuousSketchEnv
+from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
 from torchrl_sketch.trainer.config import Config, make_config
 
 __all__ = [

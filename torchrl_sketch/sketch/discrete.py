@@ -1,4 +1,4 @@
-"""The sketch layer (SPEC §2; Andreas, Klein & Levine 2017, arXiv 1611.01796, §3).
+"""The sketch layer (Andreas, Klein & Levine 2017, arXiv 1611.01796, §3).
 
 :class:`SketchEnv` turns any :class:`~torchrl_sketch.envs.TaskWorld` and a table of sketches into
 the sketch-augmented MDP over ``S x B``: the sketch pointer lives in the observation, so policies
@@ -263,7 +263,7 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         return step_output(obs, reward, terminated, truncated, self.batch_size, self.device)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.world._set_seed(seed)
+        self.world.set_seed(seed, static_seed=True)
 
     # ------------------------------------------------------------------ conveniences
     def render(self, mode: str = "rgb_array", index: int = 0):

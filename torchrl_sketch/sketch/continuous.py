@@ -1,4 +1,4 @@
-"""The sketch layer for worlds with a continuous action (SPEC §2; arXiv 1611.01796, §3).
+"""The sketch layer for worlds with a continuous action (arXiv 1611.01796, §3).
 
 :class:`~torchrl_sketch.SketchEnv` appends STOP to a discrete action space as index ``|A|``.
 A continuous action (the cliff world's 8 motor torques) has no index to append, so here
@@ -13,8 +13,8 @@ A continuous action (the cliff world's 8 motor torques) has no index to append, 
 A subpolicy over ``A+`` is then a Bernoulli STOP head and a density over ``A`` (its log-prob
 ``log p(stop) + (1 - stop) log p(a | go)``).
 
-Worlds may pay more than the goal reward (SPEC §5: progress, a goal bonus, a fall penalty).
-Such a world overrides the ``TaskWorld`` hooks ``failed()`` (bool ``(B,)``: an irrecoverable
+Worlds may pay more than the goal reward (the cliff world of paper §4.2: progress, a goal bonus,
+a fall penalty). Such a world overrides the ``TaskWorld`` hooks ``failed()`` (bool ``(B,)``: an irrecoverable
 failure, which terminates) and ``reward(pay, failed)`` (float ``(B,)``: its reward for the last
 step, given where the layer pays the goal); the defaults (never failed, ``pay.float()``) give
 the goal reward of :class:`SketchEnv`. Because the reward is then shaped, the observation also
@@ -33,7 +33,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Binary, Categorical, Composite
 
 from torchrl_sketch.envs.base import TaskWorld, step_output
-from torchrl_sketch.sketch import SketchEnv
+from torchrl_sketch.sketch.discrete import SketchEnv
 
 __all__ = ["ContinuousSketchEnv"]
 
