@@ -91,17 +91,65 @@ if HAVE_NUMBA:
             if has_spare:  # the row is still in L1: a second copy costs its write only
                 spare[i, :] = o
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
-                m = 0
-                for j in range(o.shape[0]):
-                    if o[j] != 0:
-                        index[i, m] = j
-                        value[i, m] = o[j]
-                        m += 1
+                m = _row_index(
+                    o, index[i], value[i], r, a, grid, dirs, coarse_block, ring_feat, window,
+                    n_interior, K, inv_at,
+                )  # fmt: skip
                 index[i, m:] = 0
                 value[i, m:] = 0
                 if has_spare:
                     index_spare[i, :] = index[i]
                     value_spare[i, :] = value[i]
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _row_index(
+        o, index, value, r, a, grid, dirs, coarse_block, ring_feat, window, n_interior, K, inv_at
+    ):  # fmt: skip
+        """Writes the non-zero columns of the filled row ``o`` in ascending order (and their
+        values); returns how many. The column ranges come in order: local view, coarse view,
+        inventory, facing. The local view's columns rise with the window slot; the coarse
+        view's (interior cells, then the ring) are deduplicated (marked 2 in ``o`` while
+        collected) and insertion-sorted; so no pass over the whole row is needed."""
+        m = 0
+        for w in range(window.shape[1]):
+            g = grid[r, window[a, w]]
+            if g < K:
+                index[m] = w * K + g
+                m += 1
+        start = m
+        coarse_at = 25 * K
+        for c in range(n_interior):
+            g = grid[r, c]
+            if g < K:
+                f = coarse_at + coarse_block[a, c] * K + g
+                if o[f] == 1:
+                    o[f] = 2
+                    index[m] = f
+                    m += 1
+        for j in range(ring_feat.shape[1]):
+            f = ring_feat[a, j]
+            if o[f] == 1:
+                o[f] = 2
+                index[m] = f
+                m += 1
+        for j in range(start + 1, m):  # insertion sort of the coarse columns
+            f = index[j]
+            k = j - 1
+            while k >= start and index[k] > f:
+                index[k + 1] = index[k]
+                k -= 1
+            index[k + 1] = f
+        for j in range(start, m):
+            o[index[j]] = 1
+        for k in range(K):
+            if o[inv_at + k] != 0:
+                index[m] = inv_at + k
+                m += 1
+        index[m] = inv_at + K + dirs[r]
+        m += 1
+        for j in range(m):
+            value[j] = o[index[j]]
+        return m
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _advance_rows(

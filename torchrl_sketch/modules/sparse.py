@@ -5,7 +5,9 @@ world writes them itself, as ``"observation_index"`` (long ``(N, W)``: the colum
 non-zeros, ascending, then padding with column 0) and ``"observation_value"`` (float ``(N,
 W)``: their values, 0 for padding). A linear layer over the dense row is then a sum of ``W``
 weight rows, each scaled by its value (``embedding_bag``): the same function at a fraction of
-the cost, and padding adds exactly zero.
+the cost, and padding adds exactly zero. Without gradients (collection, value targets) the
+padded rows go to ``embedding_bag`` as they are; with gradients the padding is dropped first,
+since the backward pass sorts every entry it is given (about four times fewer here).
 """
 
 from __future__ import annotations
@@ -47,7 +49,22 @@ def embedding_sum(
     index, value = _rows(index, value)
     if offset is not None:
         index = index + offset.reshape(-1, 1)
-    return nn.functional.embedding_bag(index, table, mode="sum", per_sample_weights=value)
+    if not (torch.is_grad_enabled() and table.requires_grad):
+        return nn.functional.embedding_bag(index, table, mode="sum", per_sample_weights=value)
+    flat, flat_value, offsets = _drop_padding(index, value)
+    return nn.functional.embedding_bag(
+        flat, table, offsets, mode="sum", per_sample_weights=flat_value
+    )
+
+
+def _drop_padding(
+    index: torch.Tensor, value: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The entries of non-zero value, row by row in their order, and each row's first entry."""
+    keep = value != 0
+    counts = keep.sum(1)
+    offsets = torch.cumsum(counts, 0) - counts
+    return index[keep], value[keep], offsets
 
 
 class _SparseDot(torch.autograd.Function):
@@ -79,6 +96,9 @@ def sparse_dot(
     (a linear critic's stacked rows), ``(N,)``."""
     index, value = _rows(index, value)
     n, w = index.shape
-    flat = (index + offset.reshape(-1, 1)).reshape(-1)
-    rows = torch.arange(n, device=index.device).repeat_interleave(w)
-    return _SparseDot.apply(weight, flat, rows, value.reshape(-1), n)
+    index = index + offset.reshape(-1, 1)
+    rows = torch.arange(n, device=index.device)[:, None].expand(n, w)
+    if torch.is_grad_enabled() and weight.requires_grad:
+        keep = value != 0
+        return _SparseDot.apply(weight, index[keep], rows[keep], value[keep], n)
+    return _SparseDot.apply(weight, index.reshape(-1), rows.reshape(-1), value.reshape(-1), n)
