@@ -30,6 +30,7 @@ from torchrl_sketch.envs import load_cliff_rules
 from torchrl_sketch.perf import tune_malloc
 from torchrl_sketch.train import CONF, format_table
 from torchrl_sketch.trainer import Trainer, evaluate, make_sketch_env
+from torchrl_sketch.trainer.logging import plot_learning_curve
 
 
 def select_tasks(spec: str, rules_path: str | None = None) -> list[str] | None:
@@ -45,29 +46,6 @@ def select_tasks(spec: str, rules_path: str | None = None) -> list[str] | None:
     if unknown or not chosen:
         raise SystemExit(f"--tasks: unknown path(s) {unknown or chosen}; paths: {names}")
     return chosen
-
-
-def plot_curve(history: list[dict], names: list[str], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = [h["frames_total"] for h in history]  # env steps, a warm start's included
-    for name in names:
-        ax.plot(x, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
-    ax.plot(x, [h["completion"] for h in history], "k-", lw=2.5, label="mean")
-    ax.set_xlabel("env steps (0.05 s each)")
-    ax.set_ylabel("task completion")
-    ax.set_ylim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="upper left")
-    ax.set_title(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 KINDS = ("goal", "tipped over", "fell off", "quit", "subtask limit", "timed out")
@@ -225,7 +203,10 @@ def main(argv: list[str] | None = None) -> dict:
         trainer.cfg.eval.mode,
     )
     curve = out / "learning_curve_steps.png"
-    plot_curve(trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)")
+    plot_learning_curve(
+        trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)",
+        x="frames_total", xlabel="env steps (0.05 s each)", legend="upper left",
+    )  # fmt: skip
     print(format_table(names, per_task))
     print(
         f"evaluated with eval.mode={trainer.cfg.eval.mode}; with eval.mode={other}: mean completion "

@@ -36,6 +36,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, TensorSpec, Unbounded
 
 from ..base import TaskWorld
+from ..grid import GridViews
 from . import kernels
 from . import render as craft_render
 from .maps import check_layout, parse_craft_map
@@ -45,7 +46,7 @@ from .tables import build_tables
 __all__ = ["CraftEnv"]
 
 
-class CraftEnv(TaskWorld):
+class CraftEnv(GridViews, TaskWorld):
     """Batched crafting world (paper §4.2) as a stateful TorchRL environment.
 
     Each row is one 10x10 world running one task (its goal kind decides the scenario and the
@@ -308,10 +309,7 @@ class CraftEnv(TaskWorld):
             >>> env.layout()["agent_pos"][0].tolist()
             [1, 8]
         """
-        maps = [maps] * self.num_envs if isinstance(maps, str) else list(maps)
-        if len(maps) != self.num_envs:
-            raise ValueError(f"got {len(maps)} text maps for {self.num_envs} envs")
-        parsed = [parse_craft_map(m, self.rules) for m in maps]
+        parsed = self._parse_maps(maps, lambda m: parse_craft_map(m, self.rules))
         return TensorDict(
             {k: torch.stack([p[k] for p in parsed]) for k in ("grid", "agent_pos", "agent_dir")},
             batch_size=self.batch_size,
@@ -324,11 +322,3 @@ class CraftEnv(TaskWorld):
     def render_rgb(self, cell_px: int = 12) -> torch.Tensor:
         """uint8 frames ``(n, H, W, 3)`` of every row: kinds, the agent and its facing, the inventory."""
         return craft_render.render_rgb(self, cell_px)
-
-    def render(self, mode: str = "rgb_array", index: int = 0):
-        """``"rgb_array"``: uint8 ``(H, W, 3)`` frame of row ``index``; ``"ansi"``: its text view."""
-        if mode == "rgb_array":
-            return self.render_rgb()[index]
-        if mode == "ansi":
-            return self.render_text(index, color=True)
-        raise ValueError(f"render mode {mode!r} unknown; expected 'rgb_array' or 'ansi'")

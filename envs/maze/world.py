@@ -38,6 +38,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import TensorSpec, Unbounded
 
 from ..base import TaskWorld
+from ..grid import GridViews
 from . import render as maze_render
 from .maps import check_layout, first, parse_maze_map
 from .rules import (
@@ -58,7 +59,7 @@ from .tables import build_tables
 __all__ = ["MazeEnv"]
 
 
-class MazeEnv(TaskWorld):
+class MazeEnv(GridViews, TaskWorld):
     """Batched maze world (paper §4.2) as a stateful TorchRL environment.
 
     Each row is one board running one route task (goal predicate: the agent is in the goal
@@ -315,10 +316,7 @@ class MazeEnv(TaskWorld):
             >>> env.layout()["goal_room"].tolist(), td["observation"][0, 4:8].tolist()
             ([[1, 0], [1, 0]], [0.0, 0.699999988079071, 0.699999988079071, 0.699999988079071])
         """
-        maps = [maps] * self.num_envs if isinstance(maps, str) else list(maps)
-        if len(maps) != self.num_envs:
-            raise ValueError(f"got {len(maps)} text maps for {self.num_envs} envs")
-        parsed = [parse_maze_map(m, self.rules) for m in maps]
+        parsed = self._parse_maps(maps, lambda m: parse_maze_map(m, self.rules))
         D = max([self.max_doors] + [p["doors"].shape[0] for p in parsed])
 
         def pad(a: torch.Tensor) -> torch.Tensor:
@@ -346,11 +344,3 @@ class MazeEnv(TaskWorld):
     def render_rgb(self, cell_px: int = 12) -> torch.Tensor:
         """uint8 frames ``(n, H, W, 3)`` of every row on the padded board (see :mod:`.render`)."""
         return maze_render.render_rgb(self, cell_px)
-
-    def render(self, mode: str = "rgb_array", index: int = 0):
-        """``"rgb_array"``: uint8 ``(H, W, 3)`` frame of row ``index``; ``"ansi"``: its text view."""
-        if mode == "rgb_array":
-            return self.render_rgb()[index]
-        if mode == "ansi":
-            return self.render_text(index, color=True)
-        raise ValueError(f"render mode {mode!r} unknown; expected 'rgb_array' or 'ansi'")

@@ -39,9 +39,15 @@ def log_scalars(logger, values: Mapping[str, float], step: int) -> None:
 
 
 def plot_learning_curve(
-    history: Sequence[Mapping[str, Any]], task_names: Sequence[str], path: Path, title: str
+    history: Sequence[Mapping[str, Any]],
+    task_names: Sequence[str],
+    path: Path,
+    title: str,
+    x: str = "episodes",
+    xlabel: str = "training episodes",
+    legend: str = "lower right",
 ) -> Path | None:
-    """Writes completion per task and its mean against training episodes to ``path``."""
+    """Writes completion per task and its mean against ``history``'s ``x`` to ``path``."""
     if not history:
         return None
     import matplotlib
@@ -50,15 +56,15 @@ def plot_learning_curve(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = [h["episodes"] for h in history]
+    xs = [h[x] for h in history]
     for name in task_names:
-        ax.plot(x, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
-    ax.plot(x, [h["completion"] for h in history], "k-", lw=2.5, label="mean")
-    ax.set_xlabel("training episodes")
+        ax.plot(xs, [h["per_task"][name] for h in history], lw=1, alpha=0.6, label=name)
+    ax.plot(xs, [h["completion"] for h in history], "k-", lw=2.5, label="mean")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("task completion")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    ax.legend(fontsize=7, ncol=2, loc=legend)
     ax.set_title(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
