@@ -1,7 +1,27 @@
-"""torchrl-sketch: modular multitask RL with policy sketches (arXiv 1611.01796) on TorchRL."""
+"""torchrl-sketch: modular multitask RL with policy sketches (arXiv 1611.01796) on TorchRL.
 
-from torchrl_sketch.envs import CraftEnv, TaskWorld, load_craft_rules
-from torchrl_sketch.sketch import SketchEnv
+Layers, each a sub-package:
 
-__all__ = ["CraftEnv", "TaskWorld", "load_craft_rules", "SketchEnv"]
+- :mod:`torchrl_sketch.envs`: the batched task worlds (crafting, maze, cliff) and their contract;
+- :mod:`torchrl_sketch.sketch`: the sketch layer over any world (STOP, pointer, ``symbol``);
+- :mod:`torchrl_sketch.modules`: routed subpolicies, critics, observation statistics;
+- :mod:`torchrl_sketch.objectives`: the actor-critic losses;
+- :mod:`torchrl_sketch.curriculum`: Algorithm 2;
+- :mod:`torchrl_sketch.agents`: agents by name;
+- :mod:`torchrl_sketch.trainer`: configuration, builders, the training loop, evaluation,
+  checkpoints, logging; :mod:`torchrl_sketch.train` is the Hydra CLI.
+"""
+
+from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld, load_craft_rules
+from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
+
+__all__ = [
+    "CliffEnv",
+    "ContinuousSketchEnv",
+    "CraftEnv",
+    "MazeEnv",
+    "SketchEnv",
+    "TaskWorld",
+    "load_craft_rules",
+]
 __version__ = "0.1.0"
