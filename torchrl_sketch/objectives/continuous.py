@@ -20,7 +20,7 @@ __all__ = ["ContinuousSketchLoss"]
 
 
 class ContinuousSketchLoss(SketchActorCriticLoss):
-    """:class:`~torchrl_sketch.loss.SketchActorCriticLoss` over the joint ``(action, stop)``.
+    """:class:`~torchrl_sketch.objectives.SketchActorCriticLoss` over the joint ``(action, stop)``.
 
     The same terms (eq. 2-3, PPO's clipped surrogate with ``clip_epsilon``, forced STOPs left
     out, advantage standardization, any TorchRL value estimator); ``log pi(a_i | s_i)`` is the

@@ -40,8 +40,8 @@ class SketchActorCriticLoss(LossModule):
     """Policy-gradient loss with task-conditioned critics (paper eq. 2-3).
 
     Args:
-        actor_network: a probabilistic actor (e.g. :func:`torchrl_sketch.policy.make_actor`).
-        critic_network: a critic writing ``state_value`` (e.g. :func:`torchrl_sketch.critic.make_critic`).
+        actor_network: a probabilistic actor (e.g. :func:`torchrl_sketch.modules.make_actor`).
+        critic_network: a critic writing ``state_value`` (e.g. :func:`torchrl_sketch.modules.make_critic`).
         entropy_coef: weight of the entropy bonus (0.001 in the authors' code).
         critic_coef: weight of the squared critic error.
         clip_epsilon: ``None`` for the plain policy gradient (the paper); a float for PPO's
@@ -56,8 +56,8 @@ class SketchActorCriticLoss(LossModule):
     Examples:
         >>> from torchrl_sketch import SketchEnv
         >>> from torchrl_sketch.envs import CraftEnv
-        >>> from torchrl_sketch.policy import SketchPolicy, make_actor
-        >>> from torchrl_sketch.critic import make_critic
+        >>> from torchrl_sketch.modules import SketchPolicy, make_actor
+        >>> from torchrl_sketch.modules import make_critic
         >>> env = SketchEnv(CraftEnv(batch_size=[4]))
         >>> actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions))
         >>> loss = SketchActorCriticLoss(actor, make_critic("task+state", 1024, 10))
@@ -172,7 +172,7 @@ class SketchActorCriticLoss(LossModule):
         """``log pi(a_i | s_i)`` of the taken actions and the policy entropy, per sample.
 
         Subclasses with other action layouts override this (e.g. the continuous actor's joint
-        ``(action, stop)`` in :class:`torchrl_sketch.continuous.ContinuousSketchLoss`).
+        ``(action, stop)`` in :class:`torchrl_sketch.objectives.ContinuousSketchLoss`).
         """
         dist = self.actor_network.get_dist(tensordict)
         return dist.log_prob(tensordict.get(self.tensor_keys.action)), dist.entropy()
