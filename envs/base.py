@@ -23,6 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
+from .checks import check_batch_size, check_discrete_action, check_probs, sample_tasks
 from .resets import RowResetMixin, reset_output
 
 __all__ = [
@@ -36,66 +37,6 @@ __all__ = [
     "check_batch_size",
     "check_probs",
 ]
-
-
-def check_batch_size(batch_size: int | Sequence[int] | torch.Size) -> torch.Size:
-    """Returns ``batch_size`` as a one-dimensional ``torch.Size`` of at least one env.
-
-    Raises:
-        ValueError: if the batch size is not one positive integer.
-    """
-    if isinstance(batch_size, int):
-        batch_size = [batch_size]
-    size = torch.Size(batch_size)
-    if len(size) != 1 or size[0] < 1:
-        raise ValueError(
-            f"batch_size={list(size)} is not supported: expected one dimension with at least "
-            "one env, e.g. batch_size=[1024]"
-        )
-    return size
-
-
-def check_probs(probs: torch.Tensor | Sequence[float], n: int, what: str) -> torch.Tensor:
-    """Validates a probability vector over ``n`` items (any non-negative weights, sum > 0)."""
-    p = torch.as_tensor(probs, dtype=torch.float32).detach().flatten()
-    if p.numel() != n:
-        raise ValueError(f"{what} has {p.numel()} entries, expected one per task ({n})")
-    if not torch.isfinite(p).all() or (p < 0).any() or p.sum() <= 0:
-        raise ValueError(
-            f"{what}={p.tolist()} is not a distribution: expected finite non-negative weights "
-            "with a positive sum"
-        )
-    return p / p.sum()
-
-
-def sample_tasks(probs: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
-    """Draws ``n`` task indices from ``probs`` (on the generator's device)."""
-    return torch.multinomial(probs, n, replacement=True, generator=generator)
-
-
-def check_discrete_action(
-    action: torch.Tensor, n: int, batch_size: Sequence[int] | torch.Size
-) -> torch.Tensor:
-    """Returns a discrete action as long ``batch_size``, refusing values outside ``0..n-1``.
-
-    Args:
-        action: one action index per row (any shape with ``prod(batch_size)`` entries).
-        n: the number of actions (``|A|`` for a world, ``|A| + 1`` with STOP).
-        batch_size: the env's batch size ``(B,)``.
-
-    Returns:
-        ``action`` as long ``(B,)``.
-
-    Raises:
-        ValueError: naming the first value outside ``0..n-1`` and the valid range.
-    """
-    if action.shape != batch_size:
-        action = action.reshape(batch_size)
-    lo, hi = torch.aminmax(action)
-    if lo < 0 or hi >= n:
-        bad = action[(action < 0) | (action >= n)][0].item()
-        raise ValueError(f"action {bad} is outside the action space: expected 0..{n - 1}")
-    return action.long()
 
 
 def step_output(
@@ -367,7 +308,7 @@ class TaskWorld(TaskDistribution, RowResetMixin, EnvBase):
         Raises:
             ValueError: naming the bad value and the valid range.
         """
-        return check_discrete_action(action, self.n_actions, self.batch_size)
+        return check_discrete_action(action, self.n_actions, self.batch_size, self.device)
 
     def start_episodes(
         self, rows: torch.Tensor, task: torch.Tensor, tensordict: TensorDictBase | None = None

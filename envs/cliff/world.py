@@ -251,21 +251,35 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         return v
 
     def validate_action(self, action: torch.Tensor) -> torch.Tensor:
-        """Returns ``action`` as float ``(B, 8)`` clipped to ``[-1, 1]`` (MuJoCo's ctrlrange).
+        """Returns ``action`` as float ``(B, 8)`` clipped to ``[-1, 1]``, as MuJoCo's
+        ``ctrlrange`` clips the motors' controls (a torque of 1.7 acts as 1.0).
 
         Raises:
-            ValueError: wrong shape, or a non-finite torque.
+            TypeError: not a tensor, or bool or complex torques.
+            ValueError: the wrong number of entries, another device, or a non-finite torque
+                (naming its row).
         """
-        if action.shape != (self.num_envs, N_MOTORS):
-            if action.numel() != self.num_envs * N_MOTORS:
-                raise ValueError(
-                    f"action of shape {tuple(action.shape)}: expected ({self.num_envs}, {N_MOTORS}) "
-                    "motor torques"
-                )
-            action = action.reshape(self.num_envs, N_MOTORS)
-        if not torch.isfinite(action).all():
-            bad = action[~torch.isfinite(action)][0].item()
-            raise ValueError(f"action holds {bad}: expected finite motor torques in [-1, 1]")
+        if not isinstance(action, torch.Tensor):
+            raise TypeError(
+                f"action must be a tensor of motor torques, got {type(action).__name__}"
+            )
+        if action.numel() != self.num_envs * N_MOTORS:
+            raise ValueError(
+                f"action of shape {tuple(action.shape)}: expected ({self.num_envs}, {N_MOTORS}) "
+                "motor torques"
+            )
+        if action.device != self.device:
+            raise ValueError(f"action on {action.device}: expected the env's device {self.device}")
+        if action.dtype == torch.bool or action.is_complex():
+            raise TypeError(f"action of dtype {action.dtype}: expected real motor torques")
+        action = action.reshape(self.num_envs, N_MOTORS)
+        finite = torch.isfinite(action)
+        if not finite.all():
+            row = int((~finite).nonzero()[0, 0])
+            bad = action[~finite][0].item()
+            raise ValueError(
+                f"action holds {bad} (row {row}): expected finite motor torques in [-1, 1]"
+            )
         return action.clamp(-1.0, 1.0)
 
     def advance(self, action: torch.Tensor, active: torch.Tensor | None = None) -> None:

@@ -147,7 +147,10 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
     }
     place = []
     for entry in as_list(data["place"], "place", source):
-        if not (isinstance(entry, (list, tuple)) and len(entry) == 2 and int(entry[1]) >= 0):
+        ok = isinstance(entry, (list, tuple)) and len(entry) == 2
+        if not (ok and isinstance(entry[1], int) and not isinstance(entry[1], bool)):
+            raise ValueError(f"{source}: place entry {entry!r}: expected [kind, count >= 0]")
+        if entry[1] < 0:
             raise ValueError(f"{source}: place entry {entry!r}: expected [kind, count >= 0]")
         place.append((kind(entry[0], "place"), int(entry[1])))
     n_placed = sum(c for _, c in place) + 1  # + the agent

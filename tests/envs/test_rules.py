@@ -54,3 +54,17 @@ def test_a_missing_file_and_a_non_mapping_are_refused(tmp_path: Path):
     path.write_text("- just\n- a list\n")
     with pytest.raises(ValueError, match="expected a mapping at the top level, got list"):
         load_cliff_rules(path)
+
+
+def test_a_count_that_is_not_a_number_names_the_entry():
+    import yaml
+    from torchrl_sketch.envs import load_craft_rules
+    from torchrl_sketch.envs.rules import default_rules_path
+
+    data = yaml.safe_load(default_rules_path("craft").read_text())
+    for bad in (["iron", "four"], ["iron", -1], ["iron", True], ["iron"]):
+        data["place"][0] = bad
+        with pytest.raises(
+            ValueError, match=r"<dict>: place entry .*: expected \[kind, count >= 0\]"
+        ):
+            load_craft_rules(data)

@@ -300,3 +300,35 @@ def test_evaluation_samples_or_takes_the_mode_as_asked():
         Trainer(
             {"env": {"n_envs": 4}, "collector": {"frames_per_batch": 8}, "eval": {"mode": "best"}}
         )
+
+
+def test_no_envs_or_no_frames_is_a_clear_error():
+    with pytest.raises(ValueError, match=r"env.n_envs=0: expected at least one env"):
+        Trainer(small_cfg(env={"n_envs": 0}))
+    with pytest.raises(ValueError, match=r"frames_per_batch=0 must be a positive multiple"):
+        Trainer(small_cfg(collector={"frames_per_batch": 0}))
+
+
+def test_checkpoint_refusals_name_the_setting_that_differs(tmp_path):
+    t = Trainer(small_cfg(collector={"max_updates": 2}, checkpoint={"every": 1}), run_dir=tmp_path)
+    t.train()
+    path = tmp_path / "checkpoint.pt"
+    prev = tmp_path / "checkpoint.prev.pt"
+    assert prev.is_file()  # the last two checkpoints are kept
+    assert torch.load(prev, weights_only=True)["counters"]["updates"] == 1
+    resume = {"resume": str(path)}
+    with pytest.raises(CheckpointError, match=r"env.n_envs=8, this run has env.n_envs=16"):
+        Trainer(small_cfg(env={"n_envs": 16}, collector={"frames_per_batch": 160},
+                          checkpoint=resume))  # fmt: skip
+    with pytest.raises(CheckpointError, match=r"its policy does not fit .*agent.hidden"):
+        Trainer(small_cfg(agent={"hidden": 16}, checkpoint=resume))
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"\x00\x01not a checkpoint" * 7)
+    with pytest.raises(CheckpointError, match=r"cannot be read: it is damaged .* or not a checkp"):
+        Trainer(small_cfg(checkpoint={"resume": str(garbage)}))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 3])  # a damaged latest checkpoint ...
+    with pytest.raises(CheckpointError, match=r"the previous checkpoint is .*checkpoint.prev.pt"):
+        Trainer(small_cfg(checkpoint=resume))
+    ok = Trainer(small_cfg(checkpoint={"resume": str(prev)}))  # ... leaves a good one
+    assert ok.updates == 1

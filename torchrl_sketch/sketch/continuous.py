@@ -133,10 +133,18 @@ class ContinuousSketchEnv(SketchEnv):
         stop = tensordict.get("stop", None)
         if stop is None:
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        if stop.numel() != self.num_envs:
+            raise ValueError(
+                f"stop of shape {tuple(stop.shape)}: expected one STOP flag per env, shape "
+                f"({self.num_envs},)"
+            )
         stop = stop.reshape(self.num_envs)
-        bad = (stop != 0) & (stop != 1)
+        bad = (stop != 0) & (stop != 1)  # NaN included
         if bad.any():
-            raise ValueError(f"stop={stop[bad][0].item()} is not a STOP flag: expected 0 or 1")
+            row = int(bad.nonzero()[0, 0])
+            raise ValueError(
+                f"stop={stop[row].item()} (row {row}) is not a STOP flag: expected 0 or 1"
+            )
         return stop.to(self.device) != 0
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -243,7 +243,9 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         return self._reset_output(rows)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = check_discrete_action(tensordict.get("action"), self.n_actions, self.batch_size)
+        action = check_discrete_action(
+            tensordict.get("action"), self.n_actions, self.batch_size, self.device
+        )
         want_spares = self._begin_step()
         stop = (action == self.stop_action) | (self.subtask_steps >= self.max_subtask_steps)
         self.world.advance(action, ~stop)

@@ -23,6 +23,7 @@ __all__ = [
     "CheckpointError",
     "identity",
     "trainer_state",
+    "previous_path",
     "save_checkpoint",
     "read_checkpoint",
     "load_into",
@@ -68,12 +69,22 @@ def trainer_state(trainer) -> dict[str, Any]:
     }
 
 
+def previous_path(path: str | Path) -> Path:
+    """Where :func:`save_checkpoint` keeps the checkpoint before ``path``'s latest one."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.prev{path.suffix}")
+
+
 def save_checkpoint(state: Mapping[str, Any], path: str | Path) -> Path:
-    """Writes ``state`` atomically (a temporary file, then a rename)."""
+    """Writes ``state`` atomically (a temporary file, then a rename), keeping the checkpoint
+    it replaces as :func:`previous_path` (so a damaged latest file never leaves a run without
+    a good one)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(dict(state), tmp)
+    if path.is_file():
+        os.replace(path, previous_path(path))
     os.replace(tmp, path)
     return path
 
@@ -82,16 +93,19 @@ def read_checkpoint(path: str | Path, mine: Mapping[str, Any], keys: tuple[str, 
     """The checkpoint at ``path``, checked to agree with ``mine`` (an :func:`identity`) on
     ``keys``; raises :class:`CheckpointError` naming what differs."""
     path = Path(path)
+    prev = previous_path(path)
+    hint = f"; the previous checkpoint is {str(prev)!r}" if prev.is_file() else ""
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist{hint}")
     try:
         state = torch.load(path, weights_only=True)
     except Exception as err:  # truncated or not a checkpoint at all
         raise CheckpointError(
-            f"checkpoint {str(path)!r} cannot be read ({type(err).__name__}: {err})"
+            f"checkpoint {str(path)!r} cannot be read: it is damaged (truncated?) or not a "
+            f"checkpoint ({type(err).__name__}: {err}){hint}"
         ) from err
     if not isinstance(state, dict) or "format_version" not in state:
-        raise CheckpointError(f"{str(path)!r} is not a torchrl-sketch checkpoint")
+        raise CheckpointError(f"{str(path)!r} is not a torchrl-sketch checkpoint{hint}")
     for key in keys:
         if state.get(key) != mine[key]:
             raise CheckpointError(
@@ -106,8 +120,21 @@ def load_into(trainer, path: str | Path) -> None:
     state = read_checkpoint(
         path, identity(trainer), ("format_version", "world", "symbols", "task_names")
     )
-    trainer.policy.load_state_dict(state["policy"])
-    trainer.critic.load_state_dict(state["critic"])
+    saved_envs = int(state["env"]["task"].shape[0])
+    if saved_envs != trainer.env.num_envs:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was written by a run with env.n_envs={saved_envs}, this "
+            f"run has env.n_envs={trainer.env.num_envs}: an exact resume needs the same"
+        )
+    for name, module in (("policy", trainer.policy), ("critic", trainer.critic)):
+        try:
+            module.load_state_dict(state[name])
+        except RuntimeError as err:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r}: its {name} does not fit this run's agent "
+                f"(agent.hidden, agent.critic, agent.critic_hidden, agent.critic_per_step, "
+                f"agent.first_layer ... must be the same): {err}"
+            ) from err
     trainer.optim.load_state_dict(state["optim"])
     trainer.curriculum.load_state_dict(state["curriculum"])
     torch.set_rng_state(state["torch_rng"])

@@ -62,10 +62,12 @@ class Trainer:
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.progress = progress
         self.frames_per_batch = cfg.collector.frames_per_batch
-        if self.frames_per_batch % cfg.env.n_envs:
+        if cfg.env.n_envs < 1:
+            raise ValueError(f"env.n_envs={cfg.env.n_envs}: expected at least one env")
+        if self.frames_per_batch < 1 or self.frames_per_batch % cfg.env.n_envs:
             raise ValueError(
-                f"collector.frames_per_batch={self.frames_per_batch} must be a multiple of "
-                f"env.n_envs={cfg.env.n_envs}"
+                f"collector.frames_per_batch={self.frames_per_batch} must be a positive multiple "
+                f"of env.n_envs={cfg.env.n_envs}"
             )
         exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
         self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
@@ -83,6 +85,7 @@ class Trainer:
         self.elapsed = 0.0
         self.history: list[dict[str, Any]] = []
         self.last_good: Path | None = None
+        self._saved_at = -1  # the update of the last checkpoint this run wrote
         self.logger = make_logger(cfg.logger, self.run_dir)
         self.collector = make_collector(self.env, self.actor, self.frames_per_batch)
         self.warm_start_info: dict[str, Any] | None = None
@@ -214,7 +217,8 @@ class Trainer:
             if target is not None and completion >= target:
                 break
         bar.close()
-        if self.run_dir is not None and c.checkpoint.every:
+        saved = self.last_good is not None and self._saved_at == self.updates
+        if self.run_dir is not None and c.checkpoint.every and not saved:
             self.save_checkpoint(self.run_dir / "checkpoint.pt")
         return {
             "updates": self.updates,
@@ -243,6 +247,7 @@ class Trainer:
     def save_checkpoint(self, path: str | Path) -> Path:
         """Writes a checkpoint atomically (a temporary file, then a rename)."""
         self.last_good = ckpt.save_checkpoint(self.state_dict(), path)
+        self._saved_at = self.updates
         return self.last_good
 
     def load_checkpoint(self, path: str | Path) -> None:
