@@ -90,13 +90,12 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
         "kinds",
         "boundary",
         "workshops",
-        "grabbable",
         "recipes",
         "place",
         "symbols",
         "tasks",
     )
-    data = check_fields(data, source, required, ("obstacles", "guarded", "glyphs"))
+    data = check_fields(data, source, required, ("grabbable", "obstacles", "guarded", "glyphs"))
     kinds = tuple(str(k) for k in as_list(data["kinds"], "kinds", source))
     if len(set(kinds)) != len(kinds):
         dup = sorted({k for k in kinds if kinds.count(k) > 1})
@@ -111,7 +110,11 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
 
     boundary = kind(data["boundary"], "boundary")
     workshops = tuple(kind(k, "workshops") for k in as_list(data["workshops"], "workshops", source))
-    grabbable = tuple(kind(k, "grabbable") for k in as_list(data["grabbable"], "grabbable", source))
+    grabbable = None
+    if "grabbable" in data:
+        grabbable = tuple(
+            kind(k, "grabbable") for k in as_list(data["grabbable"], "grabbable", source)
+        )
     recipes_in = data["recipes"]
     if not isinstance(recipes_in, Mapping):
         raise ValueError(f"{source}: recipes must map a workshop to a list of [output, [inputs]]")
@@ -157,6 +160,10 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
     if n_placed > (SIZE - 2) ** 2 - 6:
         raise ValueError(
             f"{source}: {n_placed} objects to place do not fit in a {SIZE}x{SIZE} grid"
+        )
+    if grabbable is None:  # the authors' rule: USE picks up any item not of the environment
+        grabbable = tuple(
+            k for k in kinds if k != boundary and k not in workshops and k not in obstacles
         )
     if boundary in grabbable or boundary in obstacles:
         raise ValueError(

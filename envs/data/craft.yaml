@@ -4,7 +4,10 @@
 #   kinds:      the object kinds, in channel order (index = feature channel).
 #   boundary:   the kind that fills the border ring.
 #   workshops:  kinds at which USE crafts.
-#   grabbable:  kinds that USE moves from the faced cell into the inventory.
+#   grabbable:  optional: the kinds that USE moves from the faced cell into the inventory;
+#               by default every kind that is not the boundary, a workshop or an obstacle
+#               (as in the authors' code: any item that is not part of the environment,
+#               crafted items included, though generated scenarios place none).
 #   recipes:    {workshop: [[output, [input, ...]], ...]} tried in this order at each USE.
 #   obstacles:  {kind: {tool: kind, consumed: bool}}: USE with `tool` in the inventory
 #               clears the faced cell of `kind` (consuming the tool if `consumed`).
@@ -17,7 +20,6 @@ kinds: [boundary, toolshed, workbench, factory, water, stone, iron, grass, wood,
         gem, plank, stick, axe, rope, bed, shears, cloth, bridge, ladder]
 boundary: boundary
 workshops: [toolshed, workbench, factory]
-grabbable: [iron, grass, wood, gold, gem]
 recipes:
   toolshed:  [[plank, [wood]], [axe, [stick, iron]], [rope, [grass]]]
   workbench: [[stick, [wood]], [bed, [plank, grass]], [shears, [stick, iron]]]

@@ -59,7 +59,10 @@ RECIPES = {
     ],
 }
 
-GRABBABLE = ["iron", "grass", "wood", "gold", "gem"]
+# USE picks up any item that is not part of the environment (the authors' rule), crafted
+# items included
+ENVIRONMENT = ["boundary", "toolshed", "workbench", "factory", "water", "stone"]
+GRABBABLE = [k for k in KINDS if k not in ENVIRONMENT]
 
 OBS_SIZE = 1024
 LOCAL_START = 0

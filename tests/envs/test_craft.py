@@ -289,3 +289,28 @@ def test_bad_actions_and_batch_sizes():
         CraftEnv(batch_size=[2, 2])
     with pytest.raises(ValueError, match="obs_dtype"):
         CraftEnv(batch_size=[1], obs_dtype=torch.int64)
+
+
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_use_picks_up_any_item_that_is_not_part_of_the_environment(backend):
+    """As in the authors' code: USE takes crafted items too (a user's map may place them),
+    never the boundary, a workshop, water or stone; the reference world agrees."""
+    from torchrl_sketch.envs.reference.craft import K, ScalarCraft
+
+    text = put(put(put(EMPTY_MAP, 2, 2, "^"), 2, 3, "p"), 1, 2, "~")  # plank above, water left
+    env = CraftEnv(batch_size=[1], backend=backend)
+    env.reset(TensorDict({"layout": env.layouts_from_maps(text)}, batch_size=[1]))
+    lay = env.layout()[0]
+    grid = [[None if int(g) < 0 else int(g) for g in col] for col in lay["grid"]]
+    ref = ScalarCraft(grid, lay["agent_pos"].tolist(), facing=1)
+    r = env.rules
+    for action in (4, 2, 4):  # USE on the plank; turn left to the water; USE without a bridge
+        env.step(TensorDict({"action": torch.tensor([action])}, batch_size=[1]))
+        ref.step(action)
+        inv = env.layout()["inventory"][0]
+        assert inv.tolist() == [float(c) for c in ref.inventory]
+    assert inv[r.kind("plank")] == 1 and ref.inventory[K["plank"]] == 1
+    assert env.layout()["grid"][0, 2, 3] == -1 and ref.grid[2][3] is None  # the plank is gone
+    assert env.layout()["grid"][0, 1, 2] == r.kind("water")  # the water stays
+    assert set(r.grabbable) == set(r.kinds) - {"boundary", "toolshed", "workbench", "factory",
+                                               "water", "stone"}  # fmt: skip
