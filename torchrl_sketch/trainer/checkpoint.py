@@ -9,6 +9,7 @@ the reason.
 from __future__ import annotations
 
 import os
+import shutil
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -83,8 +84,14 @@ def save_checkpoint(state: Mapping[str, Any], path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(dict(state), tmp)
-    if path.is_file():
-        os.replace(path, previous_path(path))
+    if path.is_file():  # the current one becomes the previous one; ``path`` never goes missing
+        link = path.with_suffix(path.suffix + ".link")
+        link.unlink(missing_ok=True)
+        try:
+            os.link(path, link)
+        except OSError:  # a file system without hard links: a copy
+            shutil.copy2(path, link)
+        os.replace(link, previous_path(path))
     os.replace(tmp, path)
     return path
 
