@@ -320,9 +320,33 @@ class TaskWorld(TaskDistribution, RowResetMixin, EnvBase):
             task: long world task index of each of those rows.
             tensordict: the reset input (see :meth:`reset_rows`).
         """
+        self._check_layout_keys(tensordict)
         self.reset_rows(rows, task, tensordict)
         self.task[rows] = task
         self.steps[rows] = 0
+
+    #: the entries a reset input's ``"layout"`` may hold (a world with explicit layouts sets it)
+    layout_keys: tuple[str, ...] = ()
+
+    def _check_layout_keys(self, tensordict: TensorDictBase | None) -> None:
+        """Refuses layout entries this world does not read, and layout arrays given at the top
+        level of the reset input instead of under ``"layout"`` (both were ignored silently)."""
+        if tensordict is None or not self.layout_keys:
+            return
+        keys = set(tensordict.keys())
+        known = list(self.layout_keys)
+        if "layout" in keys:
+            unknown = sorted(set(tensordict.get("layout").keys()) - set(known))
+            if unknown:
+                raise ValueError(
+                    f"reset input layout has {unknown}, which {type(self).__name__} does not "
+                    f"read; its layout entries are {known}"
+                )
+        elif keys & set(known):
+            raise ValueError(
+                f"reset input has {sorted(keys & set(known))} at its top level: layout arrays go "
+                f"under the 'layout' key (TensorDict({{'layout': ...}})); entries: {known}"
+            )
 
     def reset_rows_from(self, tensordict: TensorDictBase | None) -> torch.Tensor:
         """Row indices that ``tensordict``'s ``"_reset"`` mask selects (all rows if absent)."""

@@ -87,6 +87,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         torch.Size([4, 3, 56])
     """
 
+    layout_keys = ("segment_lengths", "qpos", "qvel")
     _has_frame_skip = True  # frame_skip is physics steps per env step, done here (no transform)
     _state_names = (
         "task", "steps", "tiles", "n_tiles", "tile_dir", "progress", "start_progress", "tile_index",

@@ -85,6 +85,8 @@ class CraftEnv(GridViews, TaskWorld):
         torch.Size([8, 5, 1024])
     """
 
+    layout_keys = ("grid", "agent_pos", "agent_dir", "inventory")
+
     _state_names = ("task", "steps", "grid", "pos", "dir", "inv")
 
     def __init__(

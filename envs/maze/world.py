@@ -99,6 +99,8 @@ class MazeEnv(GridViews, TaskWorld):
         torch.Size([8, 5, 12])
     """
 
+    layout_keys = ("rooms", "agent_pos", "goal_room", "doors", "keys")
+
     _state_names = ("task", "steps", "pos", "codes", "goal", "rooms")
     _state_attrs = {"goal": "goal_room"}  # the checkpoint key stays "goal"
 

@@ -90,3 +90,22 @@ def test_a_torque_past_the_bounds_acts_as_the_bound():
     torques = torch.rand(2, 8, generator=torch.Generator().manual_seed(0)) * 4 - 2
     out_a, out_b = step(a, torques), step(b, torques.clamp(-1, 1))
     assert torch.equal(out_a["next", "observation"], out_b["next", "observation"])
+
+
+def test_layouts_outside_the_layout_key_or_with_unknown_entries_are_refused():
+    from tensordict import TensorDict
+
+    env = SketchEnv(CraftEnv(batch_size=[2], seed=0))
+    text = "\n".join(["#" * 10, "#v" + "." * 7 + "#"] + ["#" + "." * 8 + "#"] * 7 + ["#" * 10])
+    lay = env.world.layouts_from_maps(text)
+    with pytest.raises(ValueError, match=r"\['agent_dir', 'agent_pos', 'grid'\] at its top level"):
+        env.reset(TensorDict(lay.to_dict(), batch_size=[2]))
+    lay["agnet_pos"] = lay["agent_pos"]
+    with pytest.raises(ValueError, match=r"layout has \['agnet_pos'\], which CraftEnv does not"):
+        env.reset(TensorDict({"layout": lay}, batch_size=[2]))
+    maze = MazeEnv(batch_size=[1], seed=0)
+    with pytest.raises(ValueError, match=r"\['rooms'\] at its top level"):
+        maze.reset(TensorDict({"rooms": torch.ones(1, 2, dtype=torch.long)}, batch_size=[1]))
+    cliff = CliffEnv(batch_size=[1], seed=0, n_threads=1)
+    with pytest.raises(ValueError, match=r"layout has \['qacc'\], which CliffEnv"):
+        cliff.reset(TensorDict({"layout": {"qacc": torch.zeros(1, 14)}}, batch_size=[1]))

@@ -467,7 +467,7 @@ def test_bad_actions_and_worlds_are_refused():
     with pytest.raises(ValueError, match="action holds nan"):
         env.step(td)
     td["action"], td["stop"] = torch.zeros(2, 8), torch.tensor([2, 0])
-    with pytest.raises(ValueError, match="stop=2 is not a STOP flag"):
+    with pytest.raises(ValueError, match=r"stop=2 \(row 0\) is not a STOP flag"):
         env.step(td)
     with pytest.raises(ValueError, match=r"action of shape \(2, 3\)"):
         world.validate_action(torch.zeros(2, 3))
