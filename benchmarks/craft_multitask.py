@@ -5,11 +5,11 @@ task on at least 500 fresh episodes and prints the per-task table, the episodes 
 wall-clock and the end-to-end env steps per second.
 
 Usage:
-    python benchmarks/craft_multitask.py [--recipe faithful|fast] [--minutes 30] [--target 0.89]
-        [overrides ...]
+    python benchmarks/craft_multitask.py [--recipe faithful|fast] [--agent modular|independent]
+        [--minutes 30] [--target 0.89] [overrides ...]
 
 Extra arguments are Hydra overrides (e.g. ``env.n_envs=200 seed=1``). The last line reads
-``craft multitask: mean completion <M> after <E> episodes in <T> min``.
+``craft multitask [<agent>]: mean completion <M> after <E> episodes in <T> min``.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     """Trains on every task of ``env`` and prints the table (shared by the maze benchmark)."""
     p = argparse.ArgumentParser(description=(doc or __doc__).split("\n")[0])
     p.add_argument("--recipe", default="faithful")
+    p.add_argument("--agent", default="modular", help="the agent (modular, independent, ...)")
     p.add_argument("--minutes", type=float, default=30.0, help="training time budget")
     p.add_argument(
         "--target", type=float, default=0.89, help="stop once the periodic eval reaches it"
@@ -49,6 +50,7 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
             overrides=[
                 f"env={env}",
                 f"recipe={args.recipe}",
+                f"agent={args.agent}",
                 f"seed={args.seed}",
                 "logger=csv",
                 f"collector.max_minutes={args.minutes}",
@@ -58,7 +60,11 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
             ],  # fmt: skip
         )
     cfg = OmegaConf.to_container(cfg, resolve=True)
-    out = Path(args.out) / args.recipe
+    out = (
+        Path(args.out) / args.recipe
+        if args.agent == "modular"
+        else Path(args.out) / (f"{args.agent}_{args.recipe}")
+    )
     trainer = Trainer(cfg, run_dir=out, progress=True)
     start = time.perf_counter()
     summary = trainer.train()
@@ -82,12 +88,13 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
         f"{summary['frames']:,} env steps in {train_minutes:.1f} min ({summary['fps']:,.0f} env steps/s end to end, "
         f"evaluations included); final evaluation: {args.eval_episodes} episodes per task"
     )
-    result = {"recipe": args.recipe, "mean": mean, "per_task": dict(zip(trainer.env.task_names, per_task)),
+    result = {"recipe": args.recipe, "agent": args.agent, "mean": mean, "per_task": dict(zip(trainer.env.task_names, per_task)),
               "episodes": summary["episodes"], "frames": summary["frames"], "minutes": train_minutes,
               "fps": summary["fps"], "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
     print(
-        f"{env} multitask: mean completion {mean:.2f} after {summary['episodes']} episodes in {train_minutes:.1f} min"
+        f"{env} multitask [{args.agent}]: mean completion {mean:.2f} after {summary['episodes']} "
+        f"episodes in {train_minutes:.1f} min"
     )
     return result
 

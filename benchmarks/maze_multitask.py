@@ -8,7 +8,7 @@ Usage:
     python benchmarks/maze_multitask.py [--recipe faithful|fast] [--minutes 30] [--target 0.9]
         [overrides ...]
 
-The last line reads ``maze multitask: mean completion <M> after <E> episodes in <T> min``.
+The last line reads ``maze multitask [<agent>]: mean completion <M> after <E> episodes in <T> min``.
 """
 
 from __future__ import annotations

@@ -15,6 +15,17 @@ LENGTH_2 = ["make plank", "make stick", "make cloth", "make rope"]
 
 
 def test_short_training_lifts_completion_well_above_random():
+    _train_and_check(learning_cfg())
+
+
+def test_the_independent_baseline_learns_too():
+    """A policy per task: on the length-2 tasks, each is learnt from its own episodes."""
+    # one subtask of up to 100 steps: a random walk finishes a few more episodes than the
+    # modular agent's, whose subtasks STOP after 15 steps
+    _train_and_check(learning_cfg(agent={"name": "independent", "first_layer": "sparse"}), 0.1)
+
+
+def learning_cfg(**over):
     cfg = {
         "seed": 0,
         "threads": 1,
@@ -34,14 +45,18 @@ def test_short_training_lifts_completion_well_above_random():
         "logger": {"backend": "none"},
         "checkpoint": {"every": 0},
     }
+    return {**cfg, **over}
+
+
+def _train_and_check(cfg, random_below: float = 0.05):
     threads = torch.get_num_threads()
     try:
-        _train_and_check(cfg)
+        _train(cfg, random_below)
     finally:
         torch.set_num_threads(threads)  # the trainer set 1
 
 
-def _train_and_check(cfg):
+def _train(cfg, random_below):
     trainer = Trainer(cfg)
     random_policy = trainer.evaluate()  # the untrained subpolicies act (almost) uniformly
     start = time.perf_counter()
@@ -51,6 +66,6 @@ def _train_and_check(cfg):
     print(f"random {random_policy.tolist()} -> trained {trained.tolist()} "
           f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
     assert minutes < 2
-    assert float(random_policy.mean()) < 0.05
+    assert float(random_policy.mean()) < random_below
     assert float(trained.mean()) > max(0.15, 5 * float(random_policy.mean()))
     assert bool((trained > random_policy).all())

@@ -20,7 +20,16 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.objectives import LossModule
 
-__all__ = ["Agent", "AGENTS", "register_agent", "build_agent", "reads_index"]
+__all__ = [
+    "Agent",
+    "AGENTS",
+    "SketchTable",
+    "build_agent",
+    "paper_sketches",
+    "reads_index",
+    "register_agent",
+    "sketch_table",
+]
 
 
 @dataclass
@@ -41,19 +50,41 @@ class Agent:
     loss: LossModule
 
 
+@dataclass(frozen=True)
+class SketchTable:
+    """What the sketch layer runs for an agent: task name -> sketch, the symbol vocabulary
+    (``None``: the world's) and the subtask cap."""
+
+    sketches: dict[str, list[str]]
+    symbols: list[str] | None
+    max_subtask_steps: int
+
+
+def paper_sketches(cfg, sketches: dict[str, list[str]]) -> SketchTable:
+    """The tasks' own sketches and the configured subtask cap."""
+    return SketchTable(dict(sketches), None, cfg.env.max_subtask_steps)
+
+
 AgentBuilder = Callable[..., Agent]
 AGENTS: dict[str, AgentBuilder] = {}
 _READS_INDEX: dict[str, Callable[..., bool]] = {}
+_SKETCHES: dict[str, Callable[..., SketchTable]] = {}
 
 
 def register_agent(
-    name: str, reads_index: Callable[..., bool] | None = None
+    name: str,
+    reads_index: Callable[..., bool] | None = None,
+    sketches: Callable[..., SketchTable] = paper_sketches,
 ) -> Callable[[AgentBuilder], AgentBuilder]:
     """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
 
-    ``reads_index(cfg, obs_dim) -> bool`` says whether the agent reads the non-zero features a
-    world can emit (``observation_index``/``observation_value``) for observations of ``obs_dim``
-    features; the builders then ask the world for them.
+    Args:
+        name: the agent's name (``agent=<name>``).
+        reads_index: ``(cfg, obs_dim) -> bool``: whether the agent reads the non-zero features
+            a world can emit (``observation_index``/``observation_value``) for observations of
+            ``obs_dim`` features; the builders then ask the world for them.
+        sketches: ``(cfg, task sketches) -> SketchTable``: the sketch table the agent's sketch
+            layer runs (default: the tasks' own).
     """
 
     def add(builder: AgentBuilder) -> AgentBuilder:
@@ -61,9 +92,15 @@ def register_agent(
             raise ValueError(f"agent {name!r} is registered twice")
         AGENTS[name] = builder
         _READS_INDEX[name] = reads_index or (lambda cfg, obs_dim: False)
+        _SKETCHES[name] = sketches
         return builder
 
     return add
+
+
+def sketch_table(cfg, sketches: dict[str, list[str]]) -> SketchTable:
+    """The sketch table of the agent ``cfg.agent.name`` for the tasks' ``sketches``."""
+    return _SKETCHES.get(cfg.agent.name, paper_sketches)(cfg, sketches)
 
 
 def reads_index(cfg, obs_dim: int) -> bool:
@@ -80,4 +117,4 @@ def build_agent(cfg, env) -> Agent:
     return AGENTS[name](cfg, env)
 
 
-from torchrl_sketch.agents import modular  # noqa: E402,F401  (registers "modular")
+from torchrl_sketch.agents import independent, modular  # noqa: E402,F401  (registers them)

@@ -14,7 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
-from torchrl_sketch.agents import reads_index
+from torchrl_sketch.agents import reads_index, sketch_table
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
 from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
@@ -94,15 +94,15 @@ def make_sketch_env(cfg: Mapping | DictConfig, batch: int, seed: int) -> SketchE
     cfg = as_config(cfg)
     e = cfg.env
     world = make_world(cfg, batch, seed)
-    sketches = task_subset(e.tasks, world.rules.sketches)
-    common = {"max_steps": e.max_steps, "max_subtask_steps": e.max_subtask_steps,
+    table = sketch_table(cfg, task_subset(e.tasks, world.rules.sketches))
+    common = {"max_steps": e.max_steps, "max_subtask_steps": table.max_subtask_steps,
               "reward_on": e.reward_on}  # fmt: skip
     if world.action_spec.dtype.is_floating_point:
         return ContinuousSketchEnv(
-            world, sketches, quit_is_failure=e.quit_is_failure, quit_penalty=e.quit_penalty,
-            **common,
+            world, table.sketches, table.symbols, quit_is_failure=e.quit_is_failure,
+            quit_penalty=e.quit_penalty, **common,
         )  # fmt: skip
-    return SketchEnv(world, sketches, **common)
+    return SketchEnv(world, table.sketches, table.symbols, **common)
 
 
 def make_optimizer(optim_cfg, params: Sequence[torch.nn.Parameter]) -> torch.optim.Optimizer:
@@ -137,10 +137,12 @@ class LinearDecay:
 
 
 def make_curriculum(curriculum_cfg, env: SketchEnv) -> CurriculumSampler:
-    """Algorithm 2 over ``env``'s tasks."""
+    """Algorithm 2 over ``env``'s tasks, ordered by the length of their own sketches (also
+    for an agent whose sketch layer runs another table, as the Independent baseline's)."""
     c = curriculum_cfg
+    lengths = [len(env.world.rules.sketches[t]) for t in env.task_names]
     return CurriculumSampler(
-        env.sketch_len.tolist(), r_good=c.r_good, window=c.window, min_episodes=c.min_episodes,
+        lengths, r_good=c.r_good, window=c.window, min_episodes=c.min_episodes,
         length_bound=c.length_bound, weighting=c.weighting, task_names=env.task_names,
     )  # fmt: skip
 

@@ -32,6 +32,7 @@ __all__ = [
     "MazeEnvConfig",
     "CliffEnvConfig",
     "ModularAgentConfig",
+    "IndependentAgentConfig",
     "LossConfig",
     "OptimConfig",
     "CurriculumConfig",
@@ -137,7 +138,17 @@ class ModularAgentConfig:
     obs_norm: bool = True  # continuous subpolicies: standardize observations (running stats)
 
 
-AGENT_CONFIGS: dict[str, type] = {"modular": ModularAgentConfig}
+@dataclass
+class IndependentAgentConfig(ModularAgentConfig):
+    """The Independent baseline (paper §4.3): a policy per task, the modular agent's options."""
+
+    name: str = "independent"
+
+
+AGENT_CONFIGS: dict[str, type] = {
+    "modular": ModularAgentConfig,
+    "independent": IndependentAgentConfig,
+}
 
 
 # ---------------------------------------------------------------------------- learning

@@ -1,0 +1,1 @@
+defaults: [schema_independent, _self_]
