@@ -173,7 +173,7 @@ class MazeEnv(GridViews, TaskWorld):
         if at.numel() >= EBAG_MIN:
             obs = F.embedding_bag(at, self._feat, mode="sum")
         else:  # a gather and a sum for small batches (docs/experiments_worlds.md)
-            obs = self._feat.index_select(0, at.view(-1)).view(*at.shape, -1).sum(1)
+            obs = self._feat.index_select(0, at.view(-1)).view(*at.shape, self.obs_dim).sum(1)
         return {"observation": obs if obs.dtype == self.obs_dtype else obs.to(self.obs_dtype)}
 
     def goal(self) -> torch.Tensor:
