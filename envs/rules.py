@@ -43,7 +43,8 @@ def read_rules(
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: a YAML syntax error, naming the file, line and column.
+        ValueError: a YAML syntax error, naming the file, line and column; a file that is not
+            UTF-8 text, naming the file and the byte.
     """
     if isinstance(path, Mapping):
         return path, DICT_SOURCE
@@ -51,7 +52,11 @@ def read_rules(
     if not path.is_file():
         raise FileNotFoundError(f"{what} file {str(path)!r} does not exist")
     try:
-        return yaml.safe_load(path.read_text()), str(path)
+        return yaml.safe_load(path.read_text(encoding="utf-8")), str(path)
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"{path}: byte {e.start}: the {what} file is not UTF-8 text ({e.reason})"
+        ) from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "?"
