@@ -132,7 +132,7 @@ def _parse_rules(data: Any, source: str) -> CliffRules:
                 f"got {sketch!r}"
             )
         for s in sketch:
-            if s not in directions:
+            if not isinstance(s, str) or s not in directions:  # a list would be unhashable
                 raise ValueError(
                     f"{source}: unknown direction {s!r} in the sketch of task {name!r}; "
                     f"directions: {list(directions)}"
