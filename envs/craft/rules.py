@@ -134,17 +134,24 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
             if not inputs:
                 raise ValueError(f"{source}: recipe {out!r} at {ws!r} has no inputs")
             recipes.append((str(ws), out, inputs))
+
+    def mapping(field: str) -> Mapping:
+        value = data.get(field)
+        if value is None:
+            return {}
+        if not isinstance(value, Mapping):
+            raise ValueError(f"{source}: {field} must be a mapping, got {value!r}")
+        return value
+
     obstacles = {}
-    for k, v in (data.get("obstacles") or {}).items():
+    for k, v in mapping("obstacles").items():
         if not isinstance(v, Mapping) or "tool" not in v:
             raise ValueError(f"{source}: obstacle {k!r}: expected {{tool: kind, consumed: bool}}")
         obstacles[kind(k, "obstacles")] = (
             kind(v["tool"], f"obstacle {k}"),
             bool(v.get("consumed", False)),
         )
-    guarded = {
-        kind(g, "guarded"): kind(w, f"guarded[{g}]") for g, w in (data.get("guarded") or {}).items()
-    }
+    guarded = {kind(g, "guarded"): kind(w, f"guarded[{g}]") for g, w in mapping("guarded").items()}
     place = []
     for entry in as_list(data["place"], "place", source):
         ok = isinstance(entry, (list, tuple)) and len(entry) == 2
@@ -166,7 +173,7 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
     if len(set(symbols)) != len(symbols):
         raise ValueError(f"{source}: duplicate symbol(s) in {list(symbols)}")
     glyphs = dict(DEFAULT_GLYPHS)
-    glyphs.update({kind(k, "glyphs"): str(g) for k, g in (data.get("glyphs") or {}).items()})
+    glyphs.update({kind(k, "glyphs"): str(g) for k, g in mapping("glyphs").items()})
     glyphs = {k: g for k, g in glyphs.items() if k in kinds}
     for k in kinds:
         if k not in glyphs:
