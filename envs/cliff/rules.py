@@ -24,6 +24,8 @@ from ..rules import check_fields, load_rules
 
 __all__ = ["CliffRules", "CliffTask", "load_cliff_rules", "path_tiles"]
 
+MIN_TILE, MAX_TILE = 0.5, 1000.0  # metres per tile side
+
 MAX_OVERLAP_CHECKS = 1_000_000  # segment-length combinations checked per sketch
 
 
@@ -95,7 +97,8 @@ def _parse_rules(data: Any, source: str) -> CliffRules:
     directions: dict[str, tuple[int, int]] = {}
     for name, step in dirs_in.items():
         ok = isinstance(step, (list, tuple)) and len(step) == 2
-        ok = ok and all(isinstance(v, int) for v in step) and abs(step[0]) + abs(step[1]) == 1
+        ints = all(isinstance(v, int) and not isinstance(v, bool) for v in step) if ok else False
+        ok = ok and ints and abs(step[0]) + abs(step[1]) == 1
         if not ok:
             raise ValueError(
                 f"{source}: direction {name!r} has step {step!r}; expected a unit grid step, one "
@@ -105,13 +108,20 @@ def _parse_rules(data: Any, source: str) -> CliffRules:
     if len(set(directions.values())) != len(directions):
         raise ValueError(f"{source}: two directions share a step: {directions}")
     tile_size = data.get("tile_size", 3.0)
-    if not isinstance(tile_size, (int, float)) or not tile_size > 0:
-        raise ValueError(f"{source}: tile_size={tile_size!r} must be a positive number of metres")
+    if (
+        isinstance(tile_size, bool)
+        or not isinstance(tile_size, (int, float))
+        or not MIN_TILE <= tile_size <= MAX_TILE
+    ):
+        raise ValueError(
+            f"{source}: tile_size={tile_size!r} must be a number of metres in "
+            f"{MIN_TILE}..{MAX_TILE} (the ant spans about 1 m)"
+        )
     seg = data.get("segment_length", [1, 3])
     if not (
         isinstance(seg, (list, tuple))
         and len(seg) == 2
-        and all(isinstance(v, int) for v in seg)
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in seg)
         and 1 <= seg[0] <= seg[1]
     ):
         raise ValueError(

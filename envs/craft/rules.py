@@ -148,12 +148,10 @@ def _parse_rules(data: Any, source: str) -> CraftRules:
 
     obstacles = {}
     for k, v in mapping("obstacles").items():
-        if not isinstance(v, Mapping) or "tool" not in v:
+        consumed = v.get("consumed", False) if isinstance(v, Mapping) else None
+        if not isinstance(v, Mapping) or "tool" not in v or not isinstance(consumed, bool):
             raise ValueError(f"{source}: obstacle {k!r}: expected {{tool: kind, consumed: bool}}")
-        obstacles[kind(k, "obstacles")] = (
-            kind(v["tool"], f"obstacle {k}"),
-            bool(v.get("consumed", False)),
-        )
+        obstacles[kind(k, "obstacles")] = (kind(v["tool"], f"obstacle {k}"), consumed)
     guarded = {kind(g, "guarded"): kind(w, f"guarded[{g}]") for g, w in mapping("guarded").items()}
     place = []
     for entry in as_list(data["place"], "place", source):

@@ -28,6 +28,7 @@ from ..rules import as_list, check_fields, load_rules
 __all__ = ["MazeRules", "MazeTask", "load_maze_rules"]
 
 ROOM = 6  # room pitch: wall lines on every 6th row and column (paper §4.2)
+MAX_WIDEN = 4  # rooms added on each side of a route's bounding box, at most
 MID = ROOM // 2  # a room's centre and its wall midpoints are MID cells from its walls
 N_ACTIONS = 5
 USE = 4
@@ -148,16 +149,23 @@ def _parse_rules(data: Any, source: str) -> MazeRules:
             "expected a symbol for each of L, R, U, D"
         )
     p_locked = data.get("p_locked", 0.5)
-    if not isinstance(p_locked, (int, float)) or not 0.0 <= float(p_locked) <= 1.0:
+    if (
+        isinstance(p_locked, bool)
+        or not isinstance(p_locked, (int, float))
+        or not 0.0 <= float(p_locked) <= 1.0
+    ):
         raise ValueError(f"{source}: p_locked={p_locked!r} must be a probability in [0, 1]")
     widen = data.get("widen", 1)
-    if not isinstance(widen, int) or isinstance(widen, bool) or widen < 0:
-        raise ValueError(f"{source}: widen={widen!r} must be a number of rooms >= 0")
+    if not isinstance(widen, int) or isinstance(widen, bool) or not 0 <= widen <= MAX_WIDEN:
+        raise ValueError(
+            f"{source}: widen={widen!r} must be a number of rooms in 0..{MAX_WIDEN} (the board "
+            "and the generator's tables grow with its fourth power)"
+        )
     key_offset = data.get("key_offset", [-1, 2])
     if not (
         isinstance(key_offset, (list, tuple))
         and len(key_offset) == 2
-        and all(isinstance(v, int) for v in key_offset)
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in key_offset)
         and -(MID - 1) <= key_offset[0] <= key_offset[1] <= MID - 1
     ):
         raise ValueError(

@@ -59,7 +59,9 @@ def test_a_wrong_typed_value_fails_at_start_up_naming_the_key():
 def test_unknown_world_or_agent_names_the_valid_ones():
     with pytest.raises(ConfigError, match=r"unknown env 'doom'; valid envs: \['cliff', 'craft'"):
         make_config({"env": {"name": "doom"}})
-    with pytest.raises(ConfigError, match=r"unknown agent 'jointt'; valid agents: \['modular'"):
+    with pytest.raises(
+        ConfigError, match=r"unknown agent 'jointt'; valid agents: \['independent', 'modular'"
+    ):
         make_config({"agent": {"name": "jointt"}})
 
 
