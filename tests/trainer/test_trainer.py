@@ -122,7 +122,9 @@ def test_nan_loss_stops_naming_the_update_and_keeps_the_last_checkpoint(tmp_path
 
 
 def test_unknown_agent_env_and_options():
-    with pytest.raises(ValueError, match=r"unknown agent 'joint'; valid agents: \['modular'\]"):
+    with pytest.raises(
+        ValueError, match=r"unknown agent 'joint'; valid agents: \['independent', 'modular'\]"
+    ):
         Trainer(small_cfg(agent={"name": "joint"}))
     with pytest.raises(
         ValueError, match=r"unknown env 'doom'; valid envs: \[.*'craft'.*'maze'.*\]"
