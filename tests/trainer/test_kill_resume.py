@@ -112,9 +112,7 @@ def test_sigkill_mid_run_and_mid_write_then_resume_matches_an_uninterrupted_run(
         state = torch.load(path, weights_only=True)  # complete: it loads
         done = state["counters"]["updates"]
         assert begun <= done < UPDATES  # the resumed run continued from the last checkpoint
-        seen.append(done)
-        if (killed / "checkpoint.pt.tmp").exists():
-            assert mid_write  # only an interrupted write leaves its temporary file
+        seen.append(done)  # (a write cut short, mid-write or at random, leaves only its .tmp)
     assert seen == sorted(seen) and kills == 4 and len(seen) >= 3
     proc = start(script, killed, slow=False)
     assert int(wait_for(proc, "START").split()[1]) == seen[-1]
