@@ -6,28 +6,9 @@ import sys
 
 import pytest
 import torch
+from helpers import cliff_cfg
 
 from torchrl_sketch.trainer import Trainer, make_sketch_env
-
-
-def cliff_cfg(**over):
-    cfg = {
-        "seed": 0,
-        "threads": 1,
-        "env": {"name": "cliff", "n_envs": 4, "n_threads": 1, "max_steps": 1000,
-                "max_subtask_steps": 500, "tasks": ["path 0", "path 4"], "reward": {"progress": 0.2}},
-        "agent": {"hidden": [16], "critic_hidden": [16]},
-        "loss": {"clip_epsilon": 0.2, "lmbda": 0.95, "gamma": 0.99, "epochs": 2, "minibatches": 2,
-                 "normalize_advantage": True},
-        "optim": {"name": "adam", "lr": 3e-4},
-        "collector": {"frames_per_batch": 32, "max_updates": 2},
-        "eval": {"every": 2, "episodes_per_task": 1, "n_envs": 2},
-        "logger": {"backend": "none"},
-        "checkpoint": {"every": 0},
-    }  # fmt: skip
-    for k, v in over.items():
-        cfg[k] = {**cfg.get(k, {}), **v}
-    return cfg
 
 
 def test_cliff_benchmark_outcome_table_adds_up():
