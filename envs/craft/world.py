@@ -152,6 +152,12 @@ class CraftEnv(GridViews, TaskWorld):
             raise ValueError(f"backend='numba' cannot run: {why}; use backend='torch'")
         return "torch" if backend == "torch" or why else "numba"
 
+    def set_emit_index(self, on: bool = True) -> None:
+        """Turns the emission of ``observation_index``/``observation_value`` on or off (the
+        ``emit_index`` argument, for a world already built); the specs follow."""
+        self.emit_index = bool(on)
+        self._make_specs()
+
     # ------------------------------------------------------------------ the world contract
     def world_observation_specs(self) -> dict[str, TensorSpec]:
         B, dev = self.batch_size, self.device

@@ -63,16 +63,13 @@ def make_world(
     """
     cfg = as_config(cfg)
     e = cfg.env
-    options = _world_options(e)
-    make = ENVS[e.name]
-    world = make(batch_size=[batch], rules=e.rules, seed=seed,
-                 obs_dtype=getattr(torch, e.obs_dtype), **options)  # fmt: skip
+    world = ENVS[e.name](batch_size=[batch], rules=e.rules, seed=seed,
+                         obs_dtype=getattr(torch, e.obs_dtype), **_world_options(e))  # fmt: skip
     if emit_index is None:
         obs_dim = world.observation_spec["observation"].shape[-1]
-        emit_index = hasattr(world, "index_width") and reads_index(cfg, obs_dim)
+        emit_index = hasattr(world, "set_emit_index") and reads_index(cfg, obs_dim)
     if emit_index:
-        world = make(batch_size=[batch], rules=e.rules, seed=seed,
-                     obs_dtype=getattr(torch, e.obs_dtype), emit_index=True, **options)  # fmt: skip
+        world.set_emit_index(True)
     return world
 
 
