@@ -23,6 +23,7 @@ from torchrl.objectives import LossModule
 __all__ = [
     "Agent",
     "AGENTS",
+    "AgentEntry",
     "SketchTable",
     "build_agent",
     "paper_sketches",
@@ -66,14 +67,28 @@ def paper_sketches(cfg, sketches: dict[str, list[str]]) -> SketchTable:
 
 
 AgentBuilder = Callable[..., Agent]
-AGENTS: dict[str, AgentBuilder] = {}
-_READS_INDEX: dict[str, Callable[..., bool]] = {}
-_SKETCHES: dict[str, Callable[..., SketchTable]] = {}
+
+
+def _reads_nothing(cfg, obs_dim: int) -> bool:
+    return False
+
+
+@dataclass(frozen=True)
+class AgentEntry:
+    """A registered agent: its builder, whether it reads the world's non-zero feature index
+    (``(cfg, obs_dim) -> bool``) and the sketch table its layer runs."""
+
+    build: AgentBuilder
+    reads_index: Callable[..., bool] = _reads_nothing
+    sketches: Callable[..., SketchTable] = paper_sketches
+
+
+AGENTS: dict[str, AgentEntry] = {}
 
 
 def register_agent(
     name: str,
-    reads_index: Callable[..., bool] | None = None,
+    reads_index: Callable[..., bool] = _reads_nothing,
     sketches: Callable[..., SketchTable] = paper_sketches,
 ) -> Callable[[AgentBuilder], AgentBuilder]:
     """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
@@ -90,31 +105,32 @@ def register_agent(
     def add(builder: AgentBuilder) -> AgentBuilder:
         if name in AGENTS:
             raise ValueError(f"agent {name!r} is registered twice")
-        AGENTS[name] = builder
-        _READS_INDEX[name] = reads_index or (lambda cfg, obs_dim: False)
-        _SKETCHES[name] = sketches
+        AGENTS[name] = AgentEntry(builder, reads_index, sketches)
         return builder
 
     return add
 
 
+def _entry(cfg) -> AgentEntry:
+    name = cfg.agent.name
+    if name not in AGENTS:
+        raise ValueError(f"unknown agent {name!r}; valid agents: {sorted(AGENTS)}")
+    return AGENTS[name]
+
+
 def sketch_table(cfg, sketches: dict[str, list[str]]) -> SketchTable:
     """The sketch table of the agent ``cfg.agent.name`` for the tasks' ``sketches``."""
-    return _SKETCHES.get(cfg.agent.name, paper_sketches)(cfg, sketches)
+    return _entry(cfg).sketches(cfg, sketches)
 
 
 def reads_index(cfg, obs_dim: int) -> bool:
     """Whether the agent ``cfg.agent.name`` reads the world's non-zero feature index."""
-    name = cfg.agent.name
-    return name in _READS_INDEX and _READS_INDEX[name](cfg, obs_dim)
+    return _entry(cfg).reads_index(cfg, obs_dim)
 
 
 def build_agent(cfg, env) -> Agent:
     """The agent ``cfg.agent.name`` for ``env`` (a sketch env), built from the typed ``cfg``."""
-    name = cfg.agent.name
-    if name not in AGENTS:
-        raise ValueError(f"unknown agent {name!r}; valid agents: {sorted(AGENTS)}")
-    return AGENTS[name](cfg, env)
+    return _entry(cfg).build(cfg, env)
 
 
 from torchrl_sketch.agents import independent, modular  # noqa: E402,F401  (registers them)
