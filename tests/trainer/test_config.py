@@ -3,6 +3,7 @@ select a schema and override; bad keys and values fail at start-up, naming them.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from dataclasses import fields
@@ -59,9 +60,8 @@ def test_a_wrong_typed_value_fails_at_start_up_naming_the_key():
 def test_unknown_world_or_agent_names_the_valid_ones():
     with pytest.raises(ConfigError, match=r"unknown env 'doom'; valid envs: \['cliff', 'craft'"):
         make_config({"env": {"name": "doom"}})
-    with pytest.raises(
-        ConfigError, match=r"unknown agent 'jointt'; valid agents: \['independent', 'modular'"
-    ):
+    valid = re.escape(str(sorted(AGENT_CONFIGS)))
+    with pytest.raises(ConfigError, match=rf"unknown agent 'jointt'; valid agents: {valid}"):
         make_config({"agent": {"name": "jointt"}})
 
 

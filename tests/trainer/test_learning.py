@@ -48,15 +48,17 @@ def learning_cfg(**over):
     return {**cfg, **over}
 
 
-def _train_and_check(cfg, random_below: float = 0.05):
+def _train_and_check(
+    cfg, random_below: float = 0.05, every_task: bool = True, min_mean: float = 0.15
+):
     threads = torch.get_num_threads()
     try:
-        _train(cfg, random_below)
+        _train(cfg, random_below, every_task, min_mean)
     finally:
         torch.set_num_threads(threads)  # the trainer set 1
 
 
-def _train(cfg, random_below):
+def _train(cfg, random_below, every_task, min_mean):
     trainer = Trainer(cfg)
     random_policy = trainer.evaluate()  # the untrained subpolicies act (almost) uniformly
     start = time.perf_counter()
@@ -67,5 +69,15 @@ def _train(cfg, random_below):
           f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
     assert minutes < 2
     assert float(random_policy.mean()) < random_below
-    assert float(trained.mean()) > max(0.15, 5 * float(random_policy.mean()))
-    assert bool((trained > random_policy).all())
+    assert float(trained.mean()) > max(min_mean, 5 * float(random_policy.mean()))
+    if every_task:
+        assert bool((trained > random_policy).all())
+
+
+def test_the_joint_baseline_learns_too():
+    """One policy over the features and the sketch's encoding learns the length-2 tasks."""
+    # one network for four tasks learns them one after another (slower than the modular
+    # agent, as in the paper): the mean, not every task, must have risen in 150 updates
+    collector = {"frames_per_batch": 8192, "max_updates": 150, "max_minutes": 1.6}
+    _train_and_check(learning_cfg(agent={"name": "joint", "first_layer": "sparse"},
+                                  collector=collector), every_task=False, min_mean=0.06)  # fmt: skip

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 import torch
 from tensordict import TensorDict
 
+from torchrl_sketch.agents import AGENTS
 from torchrl_sketch.trainer import CheckpointError, Trainer, TrainingDiverged
 
 
@@ -122,10 +125,9 @@ def test_nan_loss_stops_naming_the_update_and_keeps_the_last_checkpoint(tmp_path
 
 
 def test_unknown_agent_env_and_options():
-    with pytest.raises(
-        ValueError, match=r"unknown agent 'joint'; valid agents: \['independent', 'modular'\]"
-    ):
-        Trainer(small_cfg(agent={"name": "joint"}))
+    valid = re.escape(str(sorted(AGENTS)))
+    with pytest.raises(ValueError, match=rf"unknown agent 'jointt'; valid agents: {valid}"):
+        Trainer(small_cfg(agent={"name": "jointt"}))
     with pytest.raises(
         ValueError, match=r"unknown env 'doom'; valid envs: \[.*'craft'.*'maze'.*\]"
     ):

@@ -133,4 +133,4 @@ def build_agent(cfg, env) -> Agent:
     return _entry(cfg).build(cfg, env)
 
 
-from torchrl_sketch.agents import independent, modular  # noqa: E402,F401  (registers them)
+from torchrl_sketch.agents import independent, joint, modular  # noqa: E402,F401  (registers them)

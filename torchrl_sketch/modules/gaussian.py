@@ -327,8 +327,7 @@ class ContinuousSketchActor(TensorDictModuleBase):
         self.out_keys = [action_key, stop_key, log_prob_key]
 
     def get_dist(self, tensordict: TensorDictBase) -> ClippedNormalStop:
-        obs, sym = (tensordict.get(k) for k in self.policy.in_keys)
-        loc, scale, logits = self.policy.module(obs, sym)
+        loc, scale, logits = self.policy.module(*(tensordict.get(k) for k in self.policy.in_keys))
         return ClippedNormalStop(loc, scale, logits, self.low, self.high)
 
     def log_prob(self, tensordict: TensorDictBase) -> torch.Tensor:

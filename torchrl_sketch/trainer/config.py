@@ -145,9 +145,17 @@ class IndependentAgentConfig(ModularAgentConfig):
     name: str = "independent"
 
 
+@dataclass
+class JointAgentConfig(ModularAgentConfig):
+    """The Joint baseline (paper §4.3): one policy over features and the sketch's encoding."""
+
+    name: str = "joint"
+
+
 AGENT_CONFIGS: dict[str, type] = {
     "modular": ModularAgentConfig,
     "independent": IndependentAgentConfig,
+    "joint": JointAgentConfig,
 }
 
 

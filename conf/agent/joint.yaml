@@ -1,0 +1,1 @@
+defaults: [schema_joint, _self_]

@@ -1,0 +1,62 @@
+"""The Joint baseline (arXiv 1611.01796, §4.3 (d)): one policy for all tasks.
+
+The policy reads the state features plus an encoding of the whole sketch and of the position
+in it (:mod:`torchrl_sketch.modules.joint`), never the ``symbol`` key: no routing, one set of
+weights. Its actions are ``A+``: STOP is kept, as in the authors' Joint run (their modular
+actor-critic with ``featurize_plan``), and moves the sketch pointer that the position encoding
+shows, but switches no network. Critic, loss and curriculum are the modular agent's.
+"""
+
+from __future__ import annotations
+
+from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents.modular import (
+    _critic,
+    _loss,
+    first_layer_for,
+    reads_index,
+    sparse_critic_for,
+)
+from torchrl_sketch.modules.gaussian import ContinuousSketchActor
+from torchrl_sketch.modules.joint import ContinuousJointPolicy, JointPolicy
+from torchrl_sketch.modules.norm import RunningNorm
+from torchrl_sketch.modules.policy import make_actor
+from torchrl_sketch.objectives import ContinuousSketchLoss, SketchActorCriticLoss
+
+__all__ = ["build_joint"]
+
+
+@register_agent("joint", reads_index=reads_index)
+def build_joint(cfg, env) -> Agent:
+    """The Joint agent for ``env`` from ``cfg.agent`` (the modular agent's options) and ``cfg.loss``."""
+    a = cfg.agent
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    n_symbols, max_len = len(env.symbols), int(env.max_sketch_len)
+    if reads_index(cfg, obs_dim) and "observation_index" not in env.observation_spec.keys():
+        raise ValueError(
+            f"agent.first_layer={a.first_layer!r} reads the non-zero features a world emits, and "
+            f"the {type(env.world).__name__} does not emit them: use first_layer=dense"
+        )
+    if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
+        spec = env.full_action_spec["action"]
+        low, high = float(spec.space.low.min()), float(spec.space.high.max())
+        hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
+        policy = ContinuousJointPolicy(
+            n_symbols, max_len, obs_dim, spec.shape[-1], hidden=hidden, stop_bias=a.stop_bias,
+            log_std_init=a.log_std_init, min_std=a.min_std, activation=a.activation,
+            norm=RunningNorm(obs_dim, enabled=a.obs_norm),
+        )  # fmt: skip
+        actor = ContinuousSketchActor(policy, low, high)
+        critic = _critic(a, env, obs_dim, policy.norm, sparse=False)
+        return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
+    if not isinstance(a.hidden, int):
+        raise ValueError(f"agent.hidden={a.hidden!r}: the discrete joint policy takes an int")
+    layer = first_layer_for(a.first_layer, obs_dim)
+    policy = JointPolicy(n_symbols, max_len, obs_dim, env.n_actions, hidden=a.hidden,
+                         stop_bias=a.stop_bias, first_layer=layer)  # fmt: skip
+    actor = make_actor(policy)
+    if a.critic_hidden:
+        critic = _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
+    else:
+        critic = _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    return Agent(policy, actor, critic, _loss(SketchActorCriticLoss, actor, critic, cfg))
