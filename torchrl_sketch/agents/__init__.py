@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
@@ -39,16 +40,25 @@ class Agent:
 
     Attributes:
         policy: the learned policy module (for the modular agent, the routed subpolicies).
-        actor: what the collector runs: reads observations, writes the action entries and
-            ``action_log_prob``.
-        critic: a TensorDictModule writing ``state_value``.
+        actor: what the collector runs: reads observations, writes the action entries (and,
+            for an actor-critic agent, ``action_log_prob``).
+        critic: a TensorDictModule writing ``state_value``; None for an agent without one
+            (the Q automaton: its values are the policy).
         loss: the LossModule the trainer minimises (its value estimator not yet made).
+        learner: None: the trainer's on-policy update (advantages over each batch, then
+            epochs of minibatches); else an object with ``update(trainer, batch) -> stats``,
+            ``state_dict()`` and ``load_state_dict()`` that does the update (the replay
+            learner of :mod:`torchrl_sketch.trainer.replay`).
+        eval_actor: what the evaluation runs (None: ``actor``), e.g. the Q automaton's
+            policy with its evaluation epsilon.
     """
 
     policy: nn.Module
     actor: TensorDictModuleBase
-    critic: TensorDictModule
+    critic: TensorDictModule | None
     loss: LossModule
+    learner: Any = None
+    eval_actor: TensorDictModuleBase | None = None
 
 
 @dataclass(frozen=True)
@@ -76,11 +86,13 @@ def _reads_nothing(cfg, obs_dim: int) -> bool:
 @dataclass(frozen=True)
 class AgentEntry:
     """A registered agent: its builder, whether it reads the world's non-zero feature index
-    (``(cfg, obs_dim) -> bool``) and the sketch table its layer runs."""
+    (``(cfg, obs_dim) -> bool``), the sketch table its layer runs and the worlds it is
+    defined for (None: every world)."""
 
     build: AgentBuilder
     reads_index: Callable[..., bool] = _reads_nothing
     sketches: Callable[..., SketchTable] = paper_sketches
+    worlds: tuple[str, ...] | None = None
 
 
 AGENTS: dict[str, AgentEntry] = {}
@@ -90,6 +102,7 @@ def register_agent(
     name: str,
     reads_index: Callable[..., bool] = _reads_nothing,
     sketches: Callable[..., SketchTable] = paper_sketches,
+    worlds: tuple[str, ...] | None = None,
 ) -> Callable[[AgentBuilder], AgentBuilder]:
     """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
 
@@ -100,12 +113,13 @@ def register_agent(
             ``obs_dim`` features; the builders then ask the world for them.
         sketches: ``(cfg, task sketches) -> SketchTable``: the sketch table the agent's sketch
             layer runs (default: the tasks' own).
+        worlds: the worlds (``env.name``) the agent is defined for; None: every world.
     """
 
     def add(builder: AgentBuilder) -> AgentBuilder:
         if name in AGENTS:
             raise ValueError(f"agent {name!r} is registered twice")
-        AGENTS[name] = AgentEntry(builder, reads_index, sketches)
+        AGENTS[name] = AgentEntry(builder, reads_index, sketches, worlds)
         return builder
 
     return add
@@ -115,7 +129,13 @@ def _entry(cfg) -> AgentEntry:
     name = cfg.agent.name
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; valid agents: {sorted(AGENTS)}")
-    return AGENTS[name]
+    entry = AGENTS[name]
+    world = cfg.env.name
+    if entry.worlds is not None and world not in entry.worlds:
+        raise ValueError(
+            f"agent {name!r} is defined for the worlds {list(entry.worlds)}, not for {world!r}"
+        )
+    return entry
 
 
 def sketch_table(cfg, sketches: dict[str, list[str]]) -> SketchTable:
@@ -133,4 +153,4 @@ def build_agent(cfg, env) -> Agent:
     return _entry(cfg).build(cfg, env)
 
 
-from torchrl_sketch.agents import independent, joint, modular  # noqa: E402,F401  (registers them)
+from torchrl_sketch.agents import independent, joint, modular, q_automaton  # noqa: E402,F401  (registers them)

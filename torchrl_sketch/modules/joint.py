@@ -22,7 +22,7 @@ from torchrl_sketch.modules.policy import SubpolicyStack
 from torchrl_sketch.modules.routed import RoutedStack
 from torchrl_sketch.modules.sparse import feature_keys
 
-__all__ = ["SketchEncoding", "JointNet", "JointPolicy", "ContinuousJointPolicy"]
+__all__ = ["SketchEncoding", "SymbolEncoding", "JointNet", "JointPolicy", "ContinuousJointPolicy"]
 
 
 class SketchEncoding(nn.Module):
@@ -37,6 +37,8 @@ class SketchEncoding(nn.Module):
         >>> enc.dense(torch.tensor([[2, 3]]), torch.tensor([1])).tolist()
         [[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]]
     """
+
+    n_inputs = 2  # reads (sketch, sketch_step)
 
     def __init__(self, n_symbols: int, max_len: int) -> None:
         super().__init__()
@@ -75,14 +77,50 @@ class SketchEncoding(nn.Module):
         return value.new_zeros(index.shape[0], self.dim).scatter_add_(1, index, value)
 
 
+class SymbolEncoding(SketchEncoding):
+    """The current symbol and the symbols left after it, as ``n_symbols + max_len`` 0/1
+    features: column ``b`` for symbol ``b``, column ``n_symbols + k`` for ``k`` symbols left
+    (clamped to ``0..max_len - 1``). The Q automaton's finite-state memory: with it the
+    value of a state can tell how much of the task remains.
+
+    Examples:
+        >>> enc = SymbolEncoding(n_symbols=3, max_len=2)
+        >>> enc.dense(torch.tensor([1]), torch.tensor([[1, 2]]), torch.tensor([0])).tolist()
+        [[0.0, 1.0, 0.0, 0.0, 1.0]]
+    """
+
+    n_inputs = 3  # reads (symbol, sketch, sketch_step)
+
+    def __init__(self, n_symbols: int, max_len: int) -> None:
+        super().__init__(n_symbols, max_len)
+        self.dim = self.n_symbols + self.max_len
+
+    def index(
+        self, symbol: torch.Tensor, sketch: torch.Tensor, step: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        sketch, step = self._check(sketch, step)
+        symbol = symbol.reshape(-1).long()
+        if symbol.numel() and (symbol.min() < 0 or symbol.max() >= self.n_symbols):
+            raise ValueError(f"symbols must lie in 0..{self.n_symbols - 1}")
+        left = (sketch < self.n_symbols).sum(1) - step - 1
+        left = self.n_symbols + left.clamp(0, self.max_len - 1)
+        index = torch.stack([symbol, left], 1)
+        return index, torch.ones(index.shape, device=index.device)
+
+    def dense(self, *inputs: torch.Tensor) -> torch.Tensor:
+        index, value = self.index(*inputs)
+        return value.new_zeros(index.shape[0], self.dim).scatter_add_(1, index, value)
+
+
 class JointNet(nn.Module):
-    """A one-symbol stack over ``[features, sketch encoding]``: ``forward(*features, sketch,
-    sketch_step)`` runs ``stack(*wide features, symbol 0)``.
+    """A one-symbol stack over ``[features, encoding]``: ``forward(*features, *encoded)`` runs
+    ``stack(*wide features, symbol 0)``, where ``encoded`` are the ``encoding.n_inputs``
+    entries the encoding reads (``sketch, sketch_step`` for :class:`SketchEncoding`).
 
     Args:
         stack: a :class:`~torchrl_sketch.modules.routed.RoutedStack` of one symbol whose input
             width is ``in_dim + encoding.dim``.
-        encoding: the :class:`SketchEncoding`.
+        encoding: a :class:`SketchEncoding` or :class:`SymbolEncoding`.
         in_dim: state features.
         sparse: the features come as the world's non-zeros (index, value); the encoding's are
             appended to them.
@@ -104,14 +142,15 @@ class JointNet(nn.Module):
         self.in_dim, self.sparse = int(in_dim), bool(sparse)
 
     def forward(self, *inputs: torch.Tensor):
-        *features, sketch, step = inputs
+        k = self.encoding.n_inputs
+        features, encoded = inputs[:-k], inputs[-k:]
         if len(features) != (2 if self.sparse else 1):
             raise ValueError(
-                f"the joint network reads {feature_keys(self.sparse)}, the sketch and the sketch "
-                f"step, got {len(inputs)} inputs"
+                f"the network reads {feature_keys(self.sparse)} and the {k} inputs of its "
+                f"{type(self.encoding).__name__}, got {len(inputs)} inputs"
             )
         batch = features[0].shape[:-1]
-        enc_index, enc_value = self.encoding.index(sketch, step)
+        enc_index, enc_value = self.encoding.index(*encoded)
         n = enc_index.shape[0]
         if self.sparse:
             index, value = (f.reshape(n, f.shape[-1]) for f in features)
@@ -123,7 +162,7 @@ class JointNet(nn.Module):
                 x = self.norm(x)
             dense = x.new_zeros(n, self.encoding.dim).scatter_add_(1, enc_index, enc_value)
             wide = (torch.cat([x, dense], 1),)
-        out = self.stack(*wide, torch.zeros(n, dtype=torch.long, device=sketch.device))
+        out = self.stack(*wide, torch.zeros(n, dtype=torch.long, device=enc_index.device))
         if isinstance(out, tuple):
             return tuple(o.reshape(*batch, *o.shape[1:]) for o in out)
         return out.reshape(*batch, *out.shape[1:])

@@ -54,7 +54,8 @@ def trainer_state(trainer) -> dict[str, Any]:
     return {
         **identity(trainer),
         "policy": trainer.policy.state_dict(),
-        "critic": trainer.critic.state_dict(),
+        "critic": {} if trainer.critic is None else trainer.critic.state_dict(),
+        "learner": None if trainer.learner is None else trainer.learner.state_dict(),
         "optim": trainer.optim.state_dict(),
         "curriculum": trainer.curriculum.state_dict(),
         "torch_rng": torch.get_rng_state(),
@@ -134,6 +135,8 @@ def load_into(trainer, path: str | Path) -> None:
             f"run has env.n_envs={trainer.env.num_envs}: an exact resume needs the same"
         )
     for name, module in (("policy", trainer.policy), ("critic", trainer.critic)):
+        if module is None:
+            continue
         try:
             module.load_state_dict(state[name])
         except RuntimeError as err:
@@ -142,6 +145,13 @@ def load_into(trainer, path: str | Path) -> None:
                 f"(agent.hidden, agent.critic, agent.critic_hidden, agent.critic_per_step, "
                 f"agent.first_layer ... must be the same): {err}"
             ) from err
+    if (state.get("learner") is None) != (trainer.learner is None):
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} and this run's agent {trainer.cfg.agent.name!r} differ "
+            "in their learner (a replay buffer or none): an agent resumes its own runs"
+        )
+    if trainer.learner is not None:
+        trainer.learner.load_state_dict(state["learner"])
     trainer.optim.load_state_dict(state["optim"])
     trainer.curriculum.load_state_dict(state["curriculum"])
     torch.set_rng_state(state["torch_rng"])
@@ -171,6 +181,11 @@ def warm_start(trainer, path: str | Path, fresh_stop: bool = False) -> dict[str,
     """
     path = Path(path)
     state = read_checkpoint(path, identity(trainer), ("format_version", "world", "symbols"))
+    if trainer.critic is None or trainer.learner is not None:
+        raise CheckpointError(
+            f"checkpoint.init: a warm start takes an actor-critic agent's policy and critic; "
+            f"agent {trainer.cfg.agent.name!r} has none (resume its runs with checkpoint.resume)"
+        )
     head = trainer.policy.stack.stop_head() if fresh_stop else []
     initial = [p.detach()[..., cols].clone() for p, cols in head]
     try:

@@ -152,7 +152,29 @@ class JointAgentConfig(ModularAgentConfig):
     name: str = "joint"
 
 
+@dataclass
+class QAutomatonAgentConfig:
+    """The Q automaton baseline (paper §4.3 (b)): Q values over A+ for (state, symbol),
+    off-policy Q-learning from a replay buffer. Discrete worlds only (craft, maze)."""
+
+    name: str = "q_automaton"
+    hidden: int = 256  # hidden units of the Q network (the authors' Q model: 256)
+    first_layer: str = "auto"  # dense | sparse (from the non-zero features) | auto (sparse > 64)
+    buffer_size: int = 100_000  # replay capacity in transitions
+    batch_size: int = 256  # transitions per gradient step
+    replay_ratio: float = 4.0  # transitions sampled per transition collected
+    target_every: int = 250  # gradient steps between target-network copies
+    learn_starts: int = 5_000  # transitions stored before the first gradient step
+    eps_init: float = 1.0  # exploration rate at the start ...
+    eps_end: float = 0.1  # ... falling linearly to this (the authors' Q model: 1 -> 0.1)
+    eps_frames: int = 500_000  # ... over this many env steps
+    eval_eps: float = 0.05  # exploration rate of the evaluation policy
+    loss_function: str = "smooth_l1"  # smooth_l1 (Huber) | l2 | l1
+    double_dqn: bool = False
+
+
 AGENT_CONFIGS: dict[str, type] = {
+    "q_automaton": QAutomatonAgentConfig,
     "modular": ModularAgentConfig,
     "independent": IndependentAgentConfig,
     "joint": JointAgentConfig,

@@ -75,8 +75,12 @@ class Trainer:
         self.policy, self.actor, self.critic, self.loss = (
             agent.policy, agent.actor, agent.critic, agent.loss,
         )  # fmt: skip
+        self.learner = agent.learner  # None: the on-policy update below
+        self.eval_actor = agent.eval_actor if agent.eval_actor is not None else agent.actor
         self.loss.make_value_estimator()
-        self.params = list(self.policy.parameters()) + list(self.critic.parameters())
+        self.params = list(self.policy.parameters())
+        if self.critic is not None:
+            self.params += list(self.critic.parameters())
         self.optim = make_optimizer(cfg.optim, self.params)
         self.lr_at = LinearDecay(cfg.optim.lr, cfg.optim.lr_final, cfg.optim.anneal_frames)
         self.curriculum = make_curriculum(cfg.curriculum, self.env)
@@ -112,10 +116,24 @@ class Trainer:
         """The learning rate at ``self.frames`` env steps (``optim.lr``, or its linear decay)."""
         return self.lr_at(self.frames)
 
+    def check_finite(self, out: TensorDictBase) -> torch.Tensor:
+        """The sum of the ``loss*`` entries of ``out``; raises :class:`TrainingDiverged` if
+        it is NaN or infinite."""
+        total = sum(v for k, v in out.items() if k.startswith("loss"))
+        if not torch.isfinite(total):
+            bad = {k: float(v.detach()) for k, v in out.items()}
+            raise TrainingDiverged(
+                f"non-finite loss at update {self.updates + 1} ({bad}); the last good "
+                f"checkpoint is {self.last_good or 'none (no checkpoint written yet)'}"
+            )
+        return total
+
     def _update(self, batch: TensorDictBase) -> dict[str, float]:
         lr = self.lr_now()  # from the config, also after a resume (the checkpoint's is old)
         for group in self.optim.param_groups:
             group["lr"] = lr
+        if self.learner is not None:
+            return {**self.learner.update(self, batch), "lr": lr}
         epochs, minibatches = self.cfg.loss.epochs, self.cfg.loss.minibatches
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
@@ -132,13 +150,7 @@ class Trainer:
                 # index_select copies whole rows (``flat[chunk]`` gathers element by element)
                 mb = flat.apply(lambda v, c=chunk: v.index_select(0, c), batch_size=[chunk.numel()])
                 out = self.loss(mb)
-                total = out["loss_actor"] + out["loss_critic"] + out["loss_entropy"]
-                if not torch.isfinite(total):
-                    bad = {k: float(v.detach()) for k, v in out.items()}
-                    raise TrainingDiverged(
-                        f"non-finite loss at update {self.updates + 1} ({bad}); the last good "
-                        f"checkpoint is {self.last_good or 'none (no checkpoint written yet)'}"
-                    )
+                total = self.check_finite(out)
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
                 grad_norm = nn.utils.clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
@@ -167,7 +179,7 @@ class Trainer:
         with torch.random.fork_rng():
             torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
             env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1))
-            return evaluate(env, self.actor, e.episodes_per_task, mode=e.mode)
+            return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode)
 
     def _evaluate_and_log(self, row: dict[str, Any]) -> float:
         per_task = self.evaluate()
@@ -228,8 +240,17 @@ class Trainer:
             "completion": completion,
             "fps": self.frames / max(self.elapsed, 1e-9),
             "history": self.history,
+            "best": self.best(),
             "warm_start": self.warm_start_info,
         }
+
+    def best(self) -> dict[str, Any] | None:
+        """The evaluation of highest mean completion so far (the paper reports the Q
+        automaton's best iteration), or None before the first."""
+        if not self.history:
+            return None
+        row = max(self.history, key=lambda r: r["completion"])
+        return {k: row[k] for k in ("update", "frames", "episodes", "completion")}
 
     def plot(self) -> Path | None:
         """Writes ``learning_curve.png`` (completion per task and mean against episodes)."""
