@@ -27,6 +27,7 @@ __all__ = [
     "AgentEntry",
     "SketchTable",
     "build_agent",
+    "carried_state",
     "paper_sketches",
     "reads_index",
     "register_agent",
@@ -93,6 +94,7 @@ class AgentEntry:
     reads_index: Callable[..., bool] = _reads_nothing
     sketches: Callable[..., SketchTable] = paper_sketches
     worlds: tuple[str, ...] | None = None
+    carry: dict[str, int] | None = None
 
 
 AGENTS: dict[str, AgentEntry] = {}
@@ -103,6 +105,7 @@ def register_agent(
     reads_index: Callable[..., bool] = _reads_nothing,
     sketches: Callable[..., SketchTable] = paper_sketches,
     worlds: tuple[str, ...] | None = None,
+    carry: dict[str, int] | None = None,
 ) -> Callable[[AgentBuilder], AgentBuilder]:
     """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
 
@@ -114,12 +117,14 @@ def register_agent(
         sketches: ``(cfg, task sketches) -> SketchTable``: the sketch table the agent's sketch
             layer runs (default: the tasks' own).
         worlds: the worlds (``env.name``) the agent is defined for; None: every world.
+        carry: state the agent's actor keeps from step to step, which the sketch layer then
+            carries (name -> start value; see :class:`~torchrl_sketch.sketch.SketchEnv`).
     """
 
     def add(builder: AgentBuilder) -> AgentBuilder:
         if name in AGENTS:
             raise ValueError(f"agent {name!r} is registered twice")
-        AGENTS[name] = AgentEntry(builder, reads_index, sketches, worlds)
+        AGENTS[name] = AgentEntry(builder, reads_index, sketches, worlds, carry)
         return builder
 
     return add
@@ -143,6 +148,11 @@ def sketch_table(cfg, sketches: dict[str, list[str]]) -> SketchTable:
     return _entry(cfg).sketches(cfg, sketches)
 
 
+def carried_state(cfg) -> dict[str, int]:
+    """The state the agent ``cfg.agent.name`` has its sketch layer carry between steps."""
+    return dict(_entry(cfg).carry or {})
+
+
 def reads_index(cfg, obs_dim: int) -> bool:
     """Whether the agent ``cfg.agent.name`` reads the world's non-zero feature index."""
     return _entry(cfg).reads_index(cfg, obs_dim)
@@ -153,4 +163,4 @@ def build_agent(cfg, env) -> Agent:
     return _entry(cfg).build(cfg, env)
 
 
-from torchrl_sketch.agents import independent, joint, modular, q_automaton  # noqa: E402,F401  (registers them)
+from torchrl_sketch.agents import independent, joint, modular, option_critic, q_automaton  # noqa: E402,F401  (registers them)

@@ -31,7 +31,8 @@ class SubpolicyStack(RoutedStack):
         in_dim: observation features.
         n_actions: outputs per subpolicy (``|A| + 1`` with STOP last).
         hidden: hidden units (128 in the paper).
-        stop_bias: initial bias of the last output (STOP), -3 in the authors' code.
+        stop_bias: initial bias of the last output (STOP), -3 in the authors' code; None: the
+            last output is initialised as the others (heads without a STOP).
         first_layer: ``"dense"`` or ``"sparse"`` (the same function, computed from the
             non-zero features the world emits: see :mod:`torchrl_sketch.modules.sparse`).
     """
@@ -42,7 +43,7 @@ class SubpolicyStack(RoutedStack):
         in_dim: int,
         n_actions: int,
         hidden: int = 128,
-        stop_bias: float = -3.0,
+        stop_bias: float | None = -3.0,
         first_layer: str = "dense",
     ) -> None:
         super().__init__(n_symbols)
@@ -66,7 +67,8 @@ class SubpolicyStack(RoutedStack):
         self.b1 = nn.Parameter(torch.empty(n_symbols, hidden).uniform_(-k1, k1))
         self.w2 = nn.Parameter(torch.empty(n_symbols, hidden, n_actions).uniform_(-k2, k2))
         b2 = torch.empty(n_symbols, n_actions).uniform_(-k2, k2)
-        b2[:, -1] = stop_bias
+        if stop_bias is not None:  # None: the last output is not a STOP (plain MLP heads)
+            b2[:, -1] = stop_bias
         self.b2 = nn.Parameter(b2)
         self._watch_frozen()
 

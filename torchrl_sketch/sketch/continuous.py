@@ -58,6 +58,7 @@ class ContinuousSketchEnv(SketchEnv):
             failed. A sampled STOP head has a small chance to quit at every step, and on a
             long last segment (hundreds of steps) these chances add up; with no reward after
             a quit, nothing but this penalty teaches the head that quitting forfeits the goal.
+        carry: agent state carried between steps (see :class:`SketchEnv`).
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -86,6 +87,7 @@ class ContinuousSketchEnv(SketchEnv):
         max_sketch_len: int | None = None,
         quit_is_failure: bool = False,
         quit_penalty: float = 0.0,
+        carry: Mapping[str, int] | None = None,
     ) -> None:
         self.quit_is_failure = bool(quit_is_failure)
         self.quit_penalty = float(quit_penalty)
@@ -101,7 +103,7 @@ class ContinuousSketchEnv(SketchEnv):
         self.success = torch.zeros(world.num_envs, dtype=torch.bool, device=world.device)
         super().__init__(
             world, sketches, symbols, max_steps=max_steps, max_subtask_steps=max_subtask_steps,
-            reward_on=reward_on, max_sketch_len=max_sketch_len,
+            reward_on=reward_on, max_sketch_len=max_sketch_len, carry=carry,
         )  # fmt: skip
         self.n_actions = self.stop_action = None  # no STOP index: see the "stop" entry
 
@@ -151,6 +153,7 @@ class ContinuousSketchEnv(SketchEnv):
         world = self.world
         action = world.validate_action(tensordict.get("action"))
         chosen = self._stop_input(tensordict)
+        self._take_carried(tensordict)
         stop = chosen | (self.subtask_steps >= self.max_subtask_steps)
         world.advance(action, ~stop)
         self.steps += 1

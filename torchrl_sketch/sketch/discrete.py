@@ -56,6 +56,11 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         reward_on: ``"goal"`` (reward 1 and ``terminated`` at the first step where the goal
             holds) or ``"sketch_end"`` (reward 1 when the sketch is passed with the goal true).
         max_sketch_len: ``L_max``, the padded sketch length (default: the longest sketch).
+        carry: agent state the env carries between steps, name -> the value a new episode
+            starts from (long, one per row; e.g. ``{"option": -1}`` for the option-critic's
+            option in force). Each step takes the value the actor wrote under the name and
+            returns it in the next observation; a reset row gets the start value back, and
+            :meth:`runtime_state` holds it, so collectors and resumes need nothing else.
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -77,6 +82,7 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         max_subtask_steps: int = 15,
         reward_on: str = "goal",
         max_sketch_len: int | None = None,
+        carry: Mapping[str, int] | None = None,
     ) -> None:
         if not isinstance(world, TaskWorld):
             raise TypeError(f"world must be a TaskWorld, got {type(world).__name__}")
@@ -151,6 +157,15 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         self.sketch_step = torch.zeros(B, dtype=torch.long, device=dev)
         self.subtask_steps = torch.zeros(B, dtype=torch.long, device=dev)
         self.steps = torch.zeros(B, dtype=torch.long, device=dev)
+        self.carry = {str(k): int(v) for k, v in (carry or {}).items()}
+        taken = set(world.observation_spec.keys()) | {
+            "task", "sketch", "sketch_step", "symbol", "subtask_steps", "force_stop", "success",
+        }  # fmt: skip
+        clash = sorted(taken & set(self.carry))
+        if clash:
+            raise ValueError(f"carry={dict(carry)}: {clash} already name observations")
+        self.carried = {k: torch.full((B,), v, dtype=torch.long, device=dev)
+                        for k, v in self.carry.items()}  # fmt: skip
         self._init_task_probs()
         self._make_specs()
 
@@ -174,6 +189,7 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
                 self.max_subtask_steps + 1, shape=B, dtype=torch.long, device=dev
             ),
             force_stop=Binary(shape=B, dtype=torch.bool, device=dev),
+            **{k: Unbounded(shape=B, dtype=torch.long, device=dev) for k in self.carry},
             shape=B,
             device=dev,
         )
@@ -196,8 +212,10 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
             task, step, sub = task[rows], step[rows], sub[rows]
         sketch = self.sketch_table[task]
         pointer = torch.minimum(step, self.sketch_len[task] - 1)
+        carried = {k: (v if rows is None else v[rows]).clone() for k, v in self.carried.items()}
         return {
             **(self.world.observe(rows) if world_obs is None else world_obs),
+            **carried,
             "task": task.clone(),
             "sketch": sketch,
             "sketch_step": step.clone(),
@@ -212,6 +230,7 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         """The world's runtime state plus the sketch pointers (see ``TaskWorld.runtime_state``)."""
         state = {f"world.{k}": v for k, v in self.world.runtime_state().items()}
         state.update({name: getattr(self, name).clone() for name in self._state_names})
+        state.update({f"carry.{k}": v.clone() for k, v in self.carried.items()})
         state["task_probs"] = self._task_probs.clone()
         return state
 
@@ -226,6 +245,10 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
                     f"runtime state {name!r} has shape {tuple(state[name].shape)}, expected {tuple(cur.shape)}"
                 )
             setattr(self, name, state[name].to(cur.device).clone())
+        for k, cur in self.carried.items():
+            if f"carry.{k}" not in state:
+                raise ValueError(f"runtime state has no carried {k!r} (saved without carry?)")
+            cur.copy_(state[f"carry.{k}"])
         self._task_probs = state["task_probs"].to(self.device).clone()
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -240,12 +263,27 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
             self.sketch_step[rows] = 0
             self.subtask_steps[rows] = 0
             self.steps[rows] = 0
+            for k, v in self.carried.items():
+                v[rows] = self.carry[k]
         return self._reset_output(rows)
+
+    def _take_carried(self, tensordict: TensorDictBase) -> None:
+        """The carried state the actor wrote (unchanged where it wrote none)."""
+        for k, cur in self.carried.items():
+            new = tensordict.get(k, None)
+            if new is not None:
+                if new.numel() != self.num_envs:
+                    raise ValueError(
+                        f"carried {k!r} of shape {tuple(new.shape)}: expected one value per "
+                        f"env, shape ({self.num_envs},)"
+                    )
+                cur.copy_(new.reshape(self.num_envs))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = check_discrete_action(
             tensordict.get("action"), self.n_actions, self.batch_size, self.device
         )
+        self._take_carried(tensordict)
         want_spares = self._begin_step()
         stop = (action == self.stop_action) | (self.subtask_steps >= self.max_subtask_steps)
         self.world.advance(action, ~stop)

@@ -14,7 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
-from torchrl_sketch.agents import reads_index, sketch_table
+from torchrl_sketch.agents import carried_state, reads_index, sketch_table
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
 from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
@@ -93,7 +93,7 @@ def make_sketch_env(cfg: Mapping | DictConfig, batch: int, seed: int) -> SketchE
     world = make_world(cfg, batch, seed)
     table = sketch_table(cfg, task_subset(e.tasks, world.rules.sketches))
     common = {"max_steps": e.max_steps, "max_subtask_steps": table.max_subtask_steps,
-              "reward_on": e.reward_on}  # fmt: skip
+              "reward_on": e.reward_on, "carry": carried_state(cfg)}  # fmt: skip
     if world.action_spec.dtype.is_floating_point:
         return ContinuousSketchEnv(
             world, table.sketches, table.symbols, quit_is_failure=e.quit_is_failure,

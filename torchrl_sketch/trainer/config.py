@@ -173,7 +173,26 @@ class QAutomatonAgentConfig:
     double_dqn: bool = False
 
 
+@dataclass
+class OptionCriticAgentConfig:
+    """The option-critic baseline (paper §4.3 (a); Bacon et al. 2017): options with learned
+    terminations and an epsilon-greedy policy over options, given the task, not the sketch."""
+
+    name: str = "option_critic"
+    n_options: int = 0  # K; 0: as many as the symbols of the tasks' sketches
+    hidden: Any = 128  # intra-option policies and option values (a list: continuous MLP)
+    termination_hidden: int = 64  # the termination network
+    first_layer: str = "auto"  # dense | sparse (from the non-zero features) | auto (sparse > 64)
+    eps: float = 0.1  # the policy over options' exploration rate
+    termination_reg: float = 0.01  # xi, the termination regularizer / deliberation cost
+    activation: str = "tanh"  # continuous options
+    log_std_init: float = -0.5  # continuous options
+    min_std: float = 0.0  # continuous options
+    obs_norm: bool = True  # continuous options: standardize observations
+
+
 AGENT_CONFIGS: dict[str, type] = {
+    "option_critic": OptionCriticAgentConfig,
     "q_automaton": QAutomatonAgentConfig,
     "modular": ModularAgentConfig,
     "independent": IndependentAgentConfig,

@@ -141,6 +141,7 @@ class Trainer:
         needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
                   keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
         needed += [keys.stop] if hasattr(keys, "stop") else []  # the continuous STOP flag
+        needed += list(getattr(self.loss, "minibatch_keys", ()))  # e.g. the options run
         # no "next": smaller minibatches
         flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(-1)
         n = flat.numel()

@@ -1,0 +1,124 @@
+"""The option-critic baseline (paper §4.3 (a)): terminations, intra-option policies, option values."""
+
+from __future__ import annotations
+
+import torch
+
+from tests.helpers import cliff_cfg
+from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer.builders import make_sketch_env
+
+
+def cfg(**over):
+    base = {"seed": 5, "threads": 1, "env": {"n_envs": 16},
+            "agent": {"name": "option_critic", "termination_reg": 0.05},
+            "collector": {"frames_per_batch": 320, "max_updates": 2},
+            "eval": {"every": 0}, "logger": {"backend": "none"}, "checkpoint": {"every": 0}}  # fmt: skip
+    for k, v in over.items():
+        base[k] = {**base.get(k, {}), **v} if isinstance(v, dict) else v
+    return base
+
+
+def _batch(t):
+    batch = next(iter(t.collector))
+    t.loss.value_estimator(batch)
+    return batch
+
+
+def test_options_switch_only_where_a_termination_fires_and_are_carried_between_steps():
+    t = Trainer(cfg())
+    assert t.env.carry == {"option": -1} and t.policy.n_options == 8  # the sketches' symbols
+    batch = next(iter(t.collector))
+    option, prev, fired = batch["option"], batch["option_prev"], batch["option_terminated"]
+    assert bool(((option != prev) <= fired).all())  # a switch needs a termination
+    assert bool(fired[prev < 0].all())  # an episode's first step picks an option
+    assert (option != prev).any() and (fired & (prev >= 0)).any()  # switches happen
+    done = batch["next", "done"].squeeze(-1)
+    # the next step's option in force is this step's option, or none after an episode ends
+    want = torch.where(done[:, :-1], torch.full_like(option[:, :-1], -1), option[:, :-1])
+    assert torch.equal(prev[:, 1:], want)
+    assert bool((batch["action"] < t.env.stop_action).all())  # the options never STOP
+
+
+def test_termination_gradient_equals_its_hand_computed_value():
+    t = Trainer(cfg())
+    batch = _batch(t).reshape(-1)
+    policy, xi = t.policy, t.cfg.agent.termination_reg
+    t.optim.zero_grad()
+    t.loss(batch)["loss_termination"].backward()
+    with torch.no_grad():
+        feats = policy.features(batch)
+        beta = policy.termination_probs(feats)
+        q = t.critic.values(batch)
+        prev = batch["option_prev"]
+        held = prev >= 0
+        rows = held.nonzero().squeeze(1)
+        b = beta[rows, prev[rows]]
+        adv = q[rows, prev[rows]] - q[rows].max(-1).values
+        want = (
+            torch.zeros(policy.n_options).index_add_(0, prev[rows], b * (1 - b) * (adv + xi))
+            / held.sum()
+        )
+    torch.testing.assert_close(policy.termination.b2.grad[0], want)
+    assert policy.intra.b2.grad is None  # the termination term trains the terminations only
+
+
+def test_intra_option_gradient_equals_its_hand_computed_value():
+    t = Trainer(cfg())
+    batch = _batch(t).reshape(-1)
+    policy = t.policy
+    t.optim.zero_grad()
+    t.loss(batch)["loss_actor"].backward()
+    with torch.no_grad():
+        valid = ~batch["force_stop"]
+        option, action, adv = batch["option"], batch["action"], batch["advantage"]
+        probs = policy.dist(policy.features(batch), option).probs
+        onehot = torch.nn.functional.one_hot(action, probs.shape[-1]).float()
+        per_row = -(adv * valid)[:, None] * (onehot - probs) / valid.sum()
+        want = torch.zeros_like(policy.intra.b2).index_add_(0, option, per_row)
+    torch.testing.assert_close(policy.intra.b2.grad, want)
+    assert policy.termination.b2.grad is None
+
+
+def test_returns_bootstrap_from_the_value_on_arrival():
+    t = Trainer(cfg())
+    batch = _batch(t)
+    gamma = t.cfg.loss.gamma
+    nxt = batch["next"]
+    term = nxt["terminated"].squeeze(-1)
+    r = nxt["reward"].squeeze(-1)
+    G = batch["value_target"]
+    assert torch.equal(G[term], r[term])  # an episode's end: the reward only
+    with torch.no_grad():  # the slice's last step: r + gamma U(s', w)
+        last = nxt[:, -1]
+        q = t.critic.values(last)
+        w = batch["option"][:, -1]
+        beta = t.policy.termination_probs(t.policy.features(last)).gather(1, w[:, None]).squeeze(1)
+        u = (1 - beta) * q.gather(1, w[:, None]).squeeze(1) + beta * q.max(-1).values
+    keep = ~term[:, -1]
+    torch.testing.assert_close(G[:, -1][keep], (r[:, -1] + gamma * u)[keep])
+    inner = ~nxt["done"].squeeze(-1)[:, :-1]  # mid-episode: r + gamma G_{t+1}
+    torch.testing.assert_close(G[:, :-1][inner], (r[:, :-1] + gamma * G[:, 1:])[inner])
+
+
+def test_resume_is_exact(tmp_path):
+    full = Trainer(cfg(collector={"max_updates": 4}), run_dir=tmp_path / "full")
+    full.train()
+    part = Trainer(cfg(checkpoint={"every": 2}), run_dir=tmp_path / "part")
+    part.train()
+    resumed = Trainer(cfg(collector={"max_updates": 4},
+                          checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
+    resumed.train()
+    for a, b in zip([*resumed.policy.parameters(), *resumed.critic.parameters()],
+                    [*full.policy.parameters(), *full.critic.parameters()]):  # fmt: skip
+        assert torch.equal(a, b)
+
+
+def test_the_cliff_world_gets_continuous_options_that_never_stop():
+    c = {**cliff_cfg(), "agent": {"name": "option_critic", "hidden": [16], "n_options": 3}}
+    t = Trainer(c)
+    assert t.train()["updates"] == c["collector"]["max_updates"]
+    env = make_sketch_env(t.cfg, 2, seed=1)
+    td = env.rollout(5, t.actor, break_when_any_done=False)
+    assert td["action"].shape == (2, 5, 8) and bool((td["stop"] == 0).all())
+    assert bool((td["option"] >= 0).all() and (td["option"] < 3).all())

@@ -1,0 +1,75 @@
+"""The option-critic baseline (arXiv 1611.01796, §4.3 (a); Bacon, Harb & Precup 2017).
+
+``K`` options (default: as many as the symbols of the tasks' sketches) with learned
+terminations, and option values given the task identity (:mod:`torchrl_sketch.modules.options`);
+trained by :class:`~torchrl_sketch.objectives.OptionCriticLoss`. It never sees a sketch: its
+sketch layer runs one task-unique symbol per task and one subtask per episode (as the
+Independent baseline's), so the only STOP is never taken (the options' actions are the world's)
+and the layer only carries the option in force from step to step. The paper trains it with
+the length-weighted curriculum and every task active from the start: ``curriculum=no_length``.
+"""
+
+from __future__ import annotations
+
+from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents.independent import independent_sketches
+from torchrl_sketch.agents.modular import first_layer_for
+from torchrl_sketch.modules.norm import RunningNorm
+from torchrl_sketch.modules.options import OptionCriticActor, OptionPolicy, OptionValues
+from torchrl_sketch.objectives.option_critic import OptionCriticLoss
+
+__all__ = ["build_option_critic", "n_options"]
+
+
+def reads_index(cfg, obs_dim: int) -> bool:
+    return first_layer_for(cfg.agent.first_layer, obs_dim) == "sparse"
+
+
+def n_options(cfg, env) -> int:
+    """``agent.n_options``, or (0) the number of symbols in the run's tasks' own sketches."""
+    if cfg.agent.n_options < 0:
+        raise ValueError(f"agent.n_options={cfg.agent.n_options}: expected 0 (auto) or more")
+    if cfg.agent.n_options:
+        return int(cfg.agent.n_options)
+    own = env.world.rules.sketches
+    return len({s for t in env.task_names for s in own[t]})
+
+
+@register_agent("option_critic", reads_index=reads_index, sketches=independent_sketches,
+                carry={"option": -1})  # fmt: skip
+def build_option_critic(cfg, env) -> Agent:
+    """The option-critic agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
+    a, c = cfg.agent, cfg.loss
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    k, n_tasks = n_options(cfg, env), len(env.task_names)
+    if "stop" in env.full_action_spec.keys():  # continuous torques
+        spec = env.full_action_spec["action"]
+        low, high = float(spec.space.low.min()), float(spec.space.high.max())
+        hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
+        norm = RunningNorm(obs_dim, enabled=a.obs_norm)
+        policy = OptionPolicy(
+            k, obs_dim, None, hidden=hidden, termination_hidden=a.termination_hidden,
+            action_dim=spec.shape[-1], low=low, high=high, log_std_init=a.log_std_init,
+            min_std=a.min_std, activation=a.activation, norm=norm,
+        )  # fmt: skip
+        values = OptionValues(k, n_tasks, obs_dim, hidden=hidden[0], norm=norm)
+    else:
+        layer = first_layer_for(a.first_layer, obs_dim)
+        if layer == "sparse" and "observation_index" not in env.observation_spec.keys():
+            raise ValueError(
+                f"agent.first_layer={a.first_layer!r} reads the non-zero features a world "
+                f"emits, and the {type(env.world).__name__} does not emit them: use "
+                "first_layer=dense"
+            )
+        if not isinstance(a.hidden, int):
+            raise ValueError(f"agent.hidden={a.hidden!r}: the discrete options take an int")
+        policy = OptionPolicy(k, obs_dim, env.n_actions - 1, hidden=a.hidden,
+                              termination_hidden=a.termination_hidden, first_layer=layer)  # fmt: skip
+        values = OptionValues(k, n_tasks, obs_dim, hidden=a.hidden, first_layer=layer)
+    actor = OptionCriticActor(policy, values, eps=a.eps)
+    loss = OptionCriticLoss(
+        actor, values, gamma=c.gamma, termination_reg=a.termination_reg,
+        entropy_coef=c.entropy_coef, critic_coef=c.critic_coef,
+        normalize_advantage=c.normalize_advantage,
+    )  # fmt: skip
+    return Agent(policy=policy, actor=actor, critic=values, loss=loss)

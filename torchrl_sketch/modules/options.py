@@ -1,0 +1,238 @@
+"""The option-critic baseline's modules (Bacon, Harb & Precup 2017; arXiv 1611.01796, §4.3 (a)).
+
+``K`` options, each an intra-option policy ``pi_w(a | s)`` and a termination function
+``beta_w(s)``, and option values ``Q_Omega(s, w | task)`` behind an epsilon-greedy policy over
+options. The options read the state only; the option values also read the task identity, never
+the sketch. The option in force is agent state: the actor reads it as ``"option"`` (-1 at an
+episode's start), and writes the option it runs (``"option"``), the one before
+(``"option_prev"``) and whether a termination fired (``"option_terminated"``); the sketch layer
+carries ``"option"`` to the next step (``SketchEnv(carry={"option": -1})``).
+
+- :class:`TaskEncoding`: the task as a one-hot, for the option values;
+- :class:`OptionValues`: the critic, writes ``option_values`` ``(..., K)``;
+- :class:`OptionPolicy`: the intra-option policies (discrete logits over the world's actions,
+  or clipped Gaussian torques) and the terminations;
+- :class:`OptionCriticActor`: runs them step by step (terminate, pick, act).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import (
+    InteractionType,
+    TensorDictModule,
+    TensorDictModuleBase,
+    interaction_type,
+)
+from torch import nn
+from torch.distributions import Categorical
+
+from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpolicyStack
+from torchrl_sketch.modules.joint import JointNet
+from torchrl_sketch.modules.norm import RunningNorm
+from torchrl_sketch.modules.policy import SubpolicyStack
+from torchrl_sketch.modules.sparse import feature_keys
+
+__all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
+
+_NEVER_STOP = -30.0  # the continuous policies' STOP logit: options end by termination only
+
+
+class TaskEncoding(nn.Module):
+    """The task index as a one-hot of ``n_tasks`` features (the encoding of a
+    :class:`~torchrl_sketch.modules.joint.JointNet`)."""
+
+    n_inputs = 1
+
+    def __init__(self, n_tasks: int) -> None:
+        super().__init__()
+        if n_tasks < 1:
+            raise ValueError(f"n_tasks={n_tasks}: expected at least one task")
+        self.n_tasks = self.dim = int(n_tasks)
+
+    def index(self, task: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        task = task.reshape(-1, 1).long()
+        if task.numel() and (task.min() < 0 or task.max() >= self.n_tasks):
+            raise ValueError(f"task indices must lie in 0..{self.n_tasks - 1}")
+        return task, torch.ones(task.shape, device=task.device)
+
+
+class OptionValues(TensorDictModule):
+    """``Q_Omega(s, . | task)``: one value per option, from the features and the task.
+
+    Args:
+        n_options, n_tasks, in_dim: options, tasks and state features.
+        hidden: hidden units.
+        first_layer: ``"dense"`` or ``"sparse"`` (the world's non-zero features).
+        norm: running statistics standardizing dense features first (continuous worlds).
+    """
+
+    def __init__(
+        self,
+        n_options: int,
+        n_tasks: int,
+        in_dim: int,
+        hidden: int = 128,
+        first_layer: str = "dense",
+        norm: RunningNorm | None = None,
+    ) -> None:
+        enc = TaskEncoding(n_tasks)
+        stack = SubpolicyStack(1, in_dim + enc.dim, n_options, hidden, None, first_layer)
+        sparse = first_layer == "sparse"
+        net = JointNet(stack, enc, in_dim, sparse=sparse, norm=norm)
+        super().__init__(net, in_keys=[*feature_keys(sparse), "task"], out_keys=["option_values"])
+        self.n_options = int(n_options)
+
+    def values(self, td: TensorDictBase) -> torch.Tensor:
+        """The option values of ``td``'s rows, flattened to ``(N, K)``."""
+        return self.module(*(td.get(k) for k in self.in_keys)).reshape(-1, self.n_options)
+
+
+class OptionPolicy(nn.Module):
+    """The ``K`` intra-option policies and termination functions.
+
+    Args:
+        n_options: ``K``.
+        in_dim: state features.
+        n_actions: the world's discrete actions (no STOP), or ``None`` for a continuous world
+            (then ``action_dim`` torques in ``[low, high]``).
+        hidden: hidden units of the intra-option policies (an int; a list for continuous).
+        termination_hidden: hidden units of the termination network.
+        first_layer: ``"dense"`` or ``"sparse"`` (discrete worlds).
+        action_dim, low, high, log_std_init, min_std, activation, norm: the continuous
+            policies (as :class:`~torchrl_sketch.modules.gaussian.ContinuousSubpolicyStack`).
+    """
+
+    def __init__(
+        self,
+        n_options: int,
+        in_dim: int,
+        n_actions: int | None,
+        hidden: int | Sequence[int] = 128,
+        termination_hidden: int = 64,
+        first_layer: str = "dense",
+        action_dim: int | None = None,
+        low: float = -1.0,
+        high: float = 1.0,
+        log_std_init: float = -0.5,
+        min_std: float = 0.0,
+        activation: str = "tanh",
+        norm: RunningNorm | None = None,
+    ) -> None:
+        super().__init__()
+        if n_options < 1:
+            raise ValueError(f"n_options={n_options}: expected at least one option")
+        self.n_options, self.in_dim = int(n_options), int(in_dim)
+        self.continuous = n_actions is None
+        self.sparse = first_layer == "sparse"
+        if self.continuous:
+            if action_dim is None or self.sparse:
+                raise ValueError("continuous options need action_dim and a dense first layer")
+            self.intra = ContinuousSubpolicyStack(
+                n_options, in_dim, action_dim, hidden=hidden, stop_bias=_NEVER_STOP,
+                log_std_init=log_std_init, activation=activation, min_std=min_std,
+            )  # fmt: skip
+            self.norm = RunningNorm(in_dim) if norm is None else norm
+        else:
+            if not isinstance(hidden, int):
+                raise ValueError(f"hidden={hidden!r}: the discrete options take an int")
+            self.intra = SubpolicyStack(n_options, in_dim, n_actions, hidden, None, first_layer)
+            self.norm = None
+        self.termination = SubpolicyStack(1, in_dim, n_options, termination_hidden, None,
+                                          first_layer)  # fmt: skip
+        self.low, self.high = float(low), float(high)
+        self.feature_keys = list(feature_keys(self.sparse))
+
+    def features(self, td: TensorDictBase) -> tuple[torch.Tensor, ...]:
+        """``td``'s features, flattened to rows (standardized for a continuous world)."""
+        feats = [td.get(k) for k in self.feature_keys]
+        feats = [f.reshape(-1, f.shape[-1]) for f in feats]
+        if self.norm is not None:
+            feats = [self.norm(feats[0].float())]
+        return tuple(feats)
+
+    def termination_probs(self, feats: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """``beta_w(s)`` for every option, ``(N, K)``."""
+        zeros = torch.zeros(feats[0].shape[0], dtype=torch.long, device=feats[0].device)
+        return torch.sigmoid(self.termination(*feats, zeros))
+
+    def dist(self, feats: tuple[torch.Tensor, ...], option: torch.Tensor):
+        """The action distribution of each row's ``option``: a Categorical over the world's
+        actions, or a :class:`ClippedNormalStop` whose STOP is never taken."""
+        option = option.reshape(-1).long()
+        if not self.continuous:
+            return Categorical(logits=self.intra(*feats, option))
+        loc, scale, _ = self.intra(feats[0], option)
+        never = torch.tensor([0.0, _NEVER_STOP], device=loc.device).expand(loc.shape[0], 2)
+        return ClippedNormalStop(loc, scale, never, self.low, self.high)
+
+
+class OptionCriticActor(TensorDictModuleBase):
+    """One step of the option-critic agent: where the option in force terminates (or none is),
+    pick one epsilon-greedily from ``Q_Omega``; then act with its intra-option policy.
+
+    Writes ``option``, ``option_prev``, ``option_terminated``, ``action`` (and ``stop`` = 0
+    in a continuous world) and ``action_log_prob``. Under a deterministic exploration type
+    it terminates where ``beta > 0.5``, picks the best option and takes the likeliest action.
+
+    Args:
+        policy: the :class:`OptionPolicy`.
+        values: the :class:`OptionValues` (held, not owned: the trainer trains it as the
+            critic).
+        eps: the policy over options' exploration rate.
+    """
+
+    def __init__(self, policy: OptionPolicy, values: OptionValues, eps: float = 0.1) -> None:
+        super().__init__()
+        if not 0.0 <= eps <= 1.0:
+            raise ValueError(f"eps={eps}: the option exploration rate must lie in [0, 1]")
+        self.policy, self.eps = policy, float(eps)
+        self._values = (values,)  # not a submodule: its parameters are the critic's
+        self.in_keys = list(dict.fromkeys([*policy.feature_keys, *values.in_keys, "option"]))
+        self.out_keys = ["option", "option_prev", "option_terminated", "action",
+                         "action_log_prob"] + (["stop"] if policy.continuous else [])  # fmt: skip
+
+    @property
+    def values(self) -> OptionValues:
+        return self._values[0]
+
+    def get_dist(self, tensordict: TensorDictBase):
+        """The action distribution of the rows' ``option`` entries (the options they ran)."""
+        return self.policy.dist(self.policy.features(tensordict), tensordict.get("option"))
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        policy = self.policy
+        feats = policy.features(tensordict)
+        batch = tensordict.get("option").shape
+        prev = tensordict.get("option").reshape(-1).long()
+        n, k = prev.shape[0], policy.n_options
+        beta = policy.termination_probs(feats).gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
+        greedy = interaction_type() not in (None, InteractionType.RANDOM)
+        fire = beta > 0.5 if greedy else torch.rand(n, device=beta.device) < beta
+        terminate = (prev < 0) | fire
+        best = self.values.values(tensordict).argmax(-1)
+        if not greedy and self.eps > 0:
+            explore = torch.rand(n, device=best.device) < self.eps
+            best = torch.where(explore, torch.randint(k, (n,), device=best.device), best)
+        option = torch.where(terminate, best, prev)
+        dist = policy.dist(feats, option)
+        if policy.continuous:
+            action, _ = dist.mode if greedy else dist.sample()
+            stop = torch.zeros(n, dtype=torch.long, device=action.device)
+            tensordict.set("stop", stop.reshape(batch))
+            log_prob = dist.log_prob(action, stop)
+            action = action.reshape(*batch, -1)
+        else:
+            action = dist.probs.argmax(-1) if greedy else dist.sample()
+            log_prob = dist.log_prob(action)
+            action = action.reshape(batch)
+        tensordict.set("option_prev", prev.reshape(batch))
+        tensordict.set("option", option.reshape(batch))
+        tensordict.set("option_terminated", terminate.reshape(batch))
+        tensordict.set("action", action)
+        tensordict.set("action_log_prob", log_prob.reshape(batch))
+        return tensordict
