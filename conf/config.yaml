@@ -12,6 +12,7 @@ defaults:
   - eval: default
   - logger: wandb
   - recipe: fast        # fast (improved, bounded to 30 min) | faithful | cliff
+  - optional recipe_agent: ${agent}_${recipe}  # the recipe's settings for this agent, if any
   - _self_
 
 hydra:

@@ -3,7 +3,8 @@
 # clipped Normal over the 8 ant torques and a STOP head, an MLP task critic per sketch position,
 # observations standardized by running statistics; PPO with GAE and Adam, the usual MuJoCo
 # recipe. The reward is Gymnasium Ant-v5's on the path. How these values were chosen:
-# docs/experiments.md. `python -m torchrl_sketch.train recipe=cliff`.
+# docs/experiments.md. `python -m torchrl_sketch.train recipe=cliff`. The agent's part of the
+# recipe: conf/recipe_agent/<agent>_cliff.yaml.
 defaults:
   - override /env: cliff
   - override /loss: ppo
@@ -19,12 +20,6 @@ env:
     fall: 0.0               # a fall forfeits the alive bonus still to come
   upright_min: 0.0          # an ant on its side has fallen
   quit_penalty: 50.0        # the ant's own STOP short of the goal
-agent:
-  hidden: [64, 64]          # subpolicy MLP (tanh)
-  stop_bias: -7.0           # p(STOP) ~ 1e-3 per step at init, for subtasks of up to 500 steps
-  min_std: 0.2              # floor under the torque noise
-  critic_hidden: [64, 64]   # MLP critic with one output per task ...
-  critic_per_step: true     # ... and per sketch position
 loss:
   gamma: 0.99
   entropy_coef: 0.0

@@ -3,13 +3,11 @@
 # 0.95) and standardized advantages, Adam, many worlds stepped together and large batches,
 # and a stronger task critic: an MLP (64-64 tanh) with one value per (task, sketch position).
 # Same subpolicies, curriculum and data as the paper's. Search notes: docs/experiments.md.
+# The agent's part of the recipe: conf/recipe_agent/<agent>_fast.yaml.
 defaults:
   - override /loss: ppo
   - override /optim: adam
 
-agent:
-  critic_per_step: true     # one value function per (task, sketch position)
-  critic_hidden: [64, 64]   # MLP critic (sparse first layer on the crafting features)
 env:
   n_envs: 1024
 loss:

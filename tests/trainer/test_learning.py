@@ -49,16 +49,20 @@ def learning_cfg(**over):
 
 
 def _train_and_check(
-    cfg, random_below: float = 0.05, every_task: bool = True, min_mean: float = 0.15
+    cfg,
+    random_below: float = 0.05,
+    every_task: bool = True,
+    min_mean: float = 0.15,
+    factor: float = 5.0,
 ):
     threads = torch.get_num_threads()
     try:
-        _train(cfg, random_below, every_task, min_mean)
+        _train(cfg, random_below, every_task, min_mean, factor)
     finally:
         torch.set_num_threads(threads)  # the trainer set 1
 
 
-def _train(cfg, random_below, every_task, min_mean):
+def _train(cfg, random_below, every_task, min_mean, factor):
     trainer = Trainer(cfg)
     random_policy = trainer.evaluate()  # the untrained subpolicies act (almost) uniformly
     start = time.perf_counter()
@@ -69,7 +73,7 @@ def _train(cfg, random_below, every_task, min_mean):
           f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
     assert minutes < 2
     assert float(random_policy.mean()) < random_below
-    assert float(trained.mean()) > max(min_mean, 5 * float(random_policy.mean()))
+    assert float(trained.mean()) > max(min_mean, factor * float(random_policy.mean()))
     if every_task:
         assert bool((trained > random_policy).all())
 
@@ -81,3 +85,20 @@ def test_the_joint_baseline_learns_too():
     collector = {"frames_per_batch": 8192, "max_updates": 150, "max_minutes": 1.6}
     _train_and_check(learning_cfg(agent={"name": "joint", "first_layer": "sparse"},
                                   collector=collector), every_task=False, min_mean=0.06)  # fmt: skip
+
+
+def test_the_q_automaton_learns_too():
+    """Q-learning from a replay buffer over (state, symbol): the length-2 tasks in 80 updates."""
+    cfg = learning_cfg(agent={"name": "q_automaton", "first_layer": "sparse", "eps_frames": 300_000},
+                       optim={"name": "adam", "lr": 1e-3})  # fmt: skip
+    _train_and_check(cfg)  # the untrained greedy policy (eval epsilon 0.05) finishes nothing
+
+
+def test_the_option_critic_learns_too():
+    """Options without sketches: a random walk of 100 steps already finishes a tenth of these
+    episodes (no STOP ends them early), so the bar is relative to it."""
+    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 1.6}
+    cfg = learning_cfg(agent={"name": "option_critic", "first_layer": "sparse"},
+                       loss={"epochs": 1, "critic_coef": 0.5, "normalize_advantage": True},
+                       collector=collector)  # fmt: skip
+    _train_and_check(cfg, random_below=0.15, every_task=False, min_mean=0.2, factor=2.5)

@@ -1,7 +1,10 @@
-"""Losses of the modular agent (arXiv 1611.01796, eq. 2-3), one per file, as TorchRL
-``LossModule`` subclasses."""
+"""Losses (arXiv 1611.01796), one per file, as TorchRL ``LossModule`` subclasses: the modular
+agent's decoupled actor-critic (eq. 2-3), discrete and continuous, and the baselines' (the
+Q automaton's Q-learning, the option-critic's)."""
 
 from torchrl_sketch.objectives.continuous import ContinuousSketchLoss
+from torchrl_sketch.objectives.option_critic import OptionCriticLoss
+from torchrl_sketch.objectives.q_automaton import QAutomatonLoss
 from torchrl_sketch.objectives.sketch_ac import SketchActorCriticLoss
 
-__all__ = ["SketchActorCriticLoss", "ContinuousSketchLoss"]
+__all__ = ["SketchActorCriticLoss", "ContinuousSketchLoss", "OptionCriticLoss", "QAutomatonLoss"]
