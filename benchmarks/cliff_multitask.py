@@ -13,7 +13,8 @@ Usage:
 Extra arguments are Hydra overrides (e.g. ``threads=1 env.n_threads=1 seed=1``);
 ``checkpoint.init=PATH`` starts from another run's policy (a curriculum stage: the single-segment
 paths, then all of them), whose env steps and minutes then count in the totals. The last line
-reads ``cliff multitask: mean completion <M> after <S> env steps in <T> min``.
+reads ``cliff multitask [<agent>]: mean completion <M> after <S> env steps in <T> min``
+(``--agent`` picks modular, independent, joint or option_critic).
 """
 
 from __future__ import annotations
@@ -133,6 +134,9 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
     p.add_argument("--recipe", default="cliff")
+    p.add_argument("--agent", default="modular",
+                   help="modular | independent | joint | option_critic (no q_automaton here)")
+    p.add_argument("--frames", type=int, default=None, help="env-step budget (none: no limit)")
     p.add_argument(
         "--minutes",
         type=float,
@@ -161,10 +165,12 @@ def main(argv: list[str] | None = None) -> dict:
             overrides=[
                 "env=cliff",
                 f"recipe={args.recipe}",
+                f"agent={args.agent}",
                 f"seed={args.seed}",
                 "logger=csv",
                 f"collector.max_minutes={args.minutes}",
                 "collector.max_episodes=null",
+                f"collector.max_frames={'null' if args.frames is None else args.frames}",
                 *target,
                 *args.overrides,
             ],
@@ -172,6 +178,8 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = OmegaConf.to_container(cfg, resolve=True)
     cfg["env"]["tasks"] = select_tasks(args.tasks, cfg["env"].get("rules"))
     out = Path(args.out) / args.tasks.replace(",", "_").replace(" ", "")
+    if args.agent != "modular":
+        out = out.with_name(f"{out.name}_{args.agent}")
     trainer = Trainer(cfg, run_dir=out, progress=True)
     start = time.perf_counter()
     summary = trainer.train()
@@ -185,26 +193,26 @@ def main(argv: list[str] | None = None) -> dict:
         h["frames_total"] = h["frames"] + warm["frames"]
     final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
     per_task = evaluate(
-        final_env, trainer.actor, args.eval_episodes, mode=trainer.cfg.eval.mode
+        final_env, trainer.eval_actor, args.eval_episodes, mode=trainer.cfg.eval.mode
     ).tolist()
     names = list(trainer.env.task_names)
     mean = sum(per_task) / len(per_task)
     # the same policy under the other evaluation mode (sampled torques and STOPs, or their modes)
     other = "mean" if trainer.cfg.eval.mode == "sample" else "sample"
-    other_per_task = evaluate(final_env, trainer.actor, args.eval_episodes, mode=other).tolist()
+    other_per_task = evaluate(final_env, trainer.eval_actor, args.eval_episodes, mode=other).tolist()
     other_mean = sum(other_per_task) / len(other_per_task)
     trainer.history.append({"frames": trainer.frames, "frames_total": frames,
                             "episodes": trainer.episodes, "completion": mean,
                             "per_task": dict(zip(names, per_task))})  # fmt: skip
     ends = outcomes(
         final_env,
-        trainer.actor,
+        trainer.eval_actor,
         max(64, args.eval_episodes * len(names) // 2),
         trainer.cfg.eval.mode,
     )
     curve = out / "learning_curve_steps.png"
     plot_learning_curve(
-        trainer.history, names, curve, f"modular agent, cliff world ({args.tasks} paths)",
+        trainer.history, names, curve, f"{args.agent} agent, cliff world ({args.tasks} paths)",
         x="frames_total", xlabel="env steps (0.05 s each)", legend="upper left",
     )  # fmt: skip
     print(format_table(names, per_task))
@@ -230,7 +238,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"evaluations included); final evaluation: {args.eval_episodes} episodes per path; "
         f"curve: {curve}"
     )
-    result = {"tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
+    result = {"agent": args.agent, "tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
               "episodes": summary["episodes"] + warm["episodes"], "frames": frames,
               "minutes": total_minutes, "fps": summary["fps"], "outcomes": ends,
               "warm_start": summary.get("warm_start"),
@@ -240,7 +248,7 @@ def main(argv: list[str] | None = None) -> dict:
               "history": trainer.history}  # fmt: skip
     (out / "result.json").write_text(json.dumps(result, indent=1))
     print(
-        f"cliff multitask: mean completion {mean:.2f} after {frames} env steps in "
+        f"cliff multitask [{args.agent}]: mean completion {mean:.2f} after {frames} env steps in "
         f"{total_minutes:.1f} min"
     )
     return result

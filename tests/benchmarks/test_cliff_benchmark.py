@@ -84,13 +84,13 @@ def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_p
     assert warm["history"][-1]["frames_total"] == warm["frames"]
     last = warm_out.strip().splitlines()[-1]
     assert last.startswith(
-        f"cliff multitask: mean completion {warm['mean']:.2f} after {warm['frames']} "
+        f"cliff multitask [modular]: mean completion {warm['mean']:.2f} after {warm['frames']} "
     )
     assert result["frames"] > 0 and again["frames"] == result["frames"]
     assert again["minutes"] == pytest.approx(result["minutes"]) and result["minutes"] > 0
     assert result["eval_mode"] == "mean" and result["other_mode"]["mode"] == "sample"
     assert set(result["other_mode"]["per_task"]) == {"path 0"}
     assert "with eval.mode=sample: mean completion" in out
-    assert out.strip().splitlines()[-1].startswith("cliff multitask: mean completion ")
+    assert out.strip().splitlines()[-1].startswith("cliff multitask [modular]: mean completion ")
     assert (tmp_path / "a" / "path0" / "learning_curve_steps.png").stat().st_size > 0
     assert (tmp_path / "b" / "path0" / "result.json").is_file()

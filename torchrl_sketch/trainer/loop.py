@@ -251,7 +251,7 @@ class Trainer:
         if not self.history:
             return None
         row = max(self.history, key=lambda r: r["completion"])
-        return {k: row[k] for k in ("update", "frames", "episodes", "completion")}
+        return {k: row.get(k) for k in ("update", "frames", "episodes", "completion")}
 
     def plot(self) -> Path | None:
         """Writes ``learning_curve.png`` (completion per task and mean against episodes)."""
