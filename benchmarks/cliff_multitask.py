@@ -134,8 +134,11 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
     p.add_argument("--recipe", default="cliff")
-    p.add_argument("--agent", default="modular",
-                   help="modular | independent | joint | option_critic (no q_automaton here)")
+    p.add_argument(
+        "--agent",
+        default="modular",
+        help="modular | independent | joint | option_critic (no q_automaton here)",
+    )
     p.add_argument("--frames", type=int, default=None, help="env-step budget (none: no limit)")
     p.add_argument(
         "--minutes",
@@ -199,7 +202,9 @@ def main(argv: list[str] | None = None) -> dict:
     mean = sum(per_task) / len(per_task)
     # the same policy under the other evaluation mode (sampled torques and STOPs, or their modes)
     other = "mean" if trainer.cfg.eval.mode == "sample" else "sample"
-    other_per_task = evaluate(final_env, trainer.eval_actor, args.eval_episodes, mode=other).tolist()
+    other_per_task = evaluate(
+        final_env, trainer.eval_actor, args.eval_episodes, mode=other
+    ).tolist()
     other_mean = sum(other_per_task) / len(other_per_task)
     trainer.history.append({"frames": trainer.frames, "frames_total": frames,
                             "episodes": trainer.episodes, "completion": mean,

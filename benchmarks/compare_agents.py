@@ -4,7 +4,7 @@ multitask column): trains each with ``craft_multitask.py`` (or the maze's), writ
 
 Usage:
     python benchmarks/compare_agents.py --env craft --recipe fast --frames 10000000
-        [--agents modular,joint,...] [--table-only] [overrides ...]
+        [--agents modular,joint,...] [--table-only] [--readme] [overrides ...]
 
 ``--table-only`` prints the table of the result files already there (several calls may each
 train some agents, on separate cores: ``--agents modular,joint threads=1``). The last line reads
@@ -53,6 +53,21 @@ def table(env: str, recipe: str, results: Path) -> str:
     return "\n".join(lines)
 
 
+def write_readme(env: str, recipe: str, results: Path, readme: Path = ROOT / "README.md") -> None:
+    """Replaces the README's block between ``<!-- agents:<env>:<recipe> -->`` and
+    ``<!-- /agents:<env>:<recipe> -->`` with the table without its per-task columns."""
+    start, end = f"<!-- agents:{env}:{recipe} -->", f"<!-- /agents:{env}:{recipe} -->"
+    text = readme.read_text()
+    if start not in text or end not in text:
+        raise SystemExit(f"{readme} has no {start} ... {end} block")
+    full = table(env, recipe, results).splitlines()
+    keep = 7 if env == "craft" else 6  # the columns before the per-task ones
+    short = ["|" + "|".join(line.split("|")[1 : keep + 1]) + "|" for line in full]
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    readme.write_text(head + start + "\n" + "\n".join(short) + "\n" + end + tail)
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--env", default="craft", choices=("craft", "maze"))
@@ -62,6 +77,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--agents", default=",".join(ORDER))
     p.add_argument("--results", default=None, help="default: results/<env>_agents")
     p.add_argument("--table-only", action="store_true")
+    p.add_argument("--readme", action="store_true", help="also write the table into the README")
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     results = Path(args.results or ROOT / "results" / f"{args.env}_agents")
@@ -79,6 +95,8 @@ def main(argv: list[str] | None = None) -> None:
                 env=args.env,
             )  # fmt: skip
     print(table(args.env, args.recipe, results))
+    if args.readme:
+        write_readme(args.env, args.recipe, results)
     rows = {a: json.loads((results / f"{a}_{args.recipe}.json").read_text())
             for a in ORDER if (results / f"{a}_{args.recipe}.json").is_file()}  # fmt: skip
     budget = {r["frames"] for r in rows.values()}

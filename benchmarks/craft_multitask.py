@@ -36,7 +36,9 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     p.add_argument("--agent", default="modular", help="the agent (modular, independent, ...)")
     p.add_argument("--minutes", type=float, default=30.0, help="training time budget")
     p.add_argument("--frames", type=int, default=None, help="env-step budget (none: no limit)")
-    p.add_argument("--results", default=None, help="also write result.json as <results>/<agent>_<recipe>.json")
+    p.add_argument(
+        "--results", default=None, help="also write result.json as <results>/<agent>_<recipe>.json"
+    )
     p.add_argument(
         "--target", type=float, default=0.89, help="stop once the periodic eval reaches it"
     )

@@ -33,7 +33,33 @@ def test_every_agent_runs_the_crafting_benchmark(agent, tmp_path, capsys):
     finally:
         torch.set_num_threads(threads)
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith(f"craft multitask [{agent}]: mean completion {result['mean']:.2f} after ")
+    assert last.startswith(
+        f"craft multitask [{agent}]: mean completion {result['mean']:.2f} after "
+    )
     saved = json.loads((tmp_path / "results" / f"{agent}_fast.json").read_text())
     assert saved["agent"] == agent and saved["frames"] == 160
     assert saved["best"]["update"] in (1, 2) and len(saved["per_task"]) == 10
+
+
+def test_the_comparison_table_and_its_readme_block(tmp_path):
+    from compare_agents import table, write_readme
+
+    for agent, mean in (("modular", 0.5), ("q_automaton", 0.25)):
+        result = {"agent": agent, "mean": mean, "per_task": {"make plank": mean, "get gem": 0.0},
+                  "frames": 1000, "episodes": 10, "minutes": 1.5,
+                  "best": {"update": 2, "frames": 800, "episodes": 8, "completion": mean + 0.1}}  # fmt: skip
+        (tmp_path / f"{agent}_fast.json").write_text(json.dumps(result))
+    lines = table("craft", "fast", tmp_path).splitlines()
+    assert lines[0].split("|")[1:-1] == [" agent ", " mean ", " paper ", " best periodic ",
+                                         " env steps ", " episodes ", " minutes ",
+                                         " make plank ", " get gem "]  # fmt: skip
+    assert lines[2].split("|")[1:4] == [" modular ", " 0.50 ", " 0.89 "]
+    assert lines[3].split("|")[1:5] == [" q_automaton ", " 0.25 ", " - ", " 0.35 (800) "]
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- agents:craft:fast -->\nold\n<!-- /agents:craft:fast -->\nend\n")
+    write_readme("craft", "fast", tmp_path, readme)
+    text = readme.read_text()
+    assert "old" not in text and text.startswith("intro\n") and text.endswith("end\n")
+    block = text.split("<!-- agents:craft:fast -->\n")[1].split("<!--")[0].splitlines()
+    assert len(block) == 4 and block[2].startswith("| modular | 0.50 | 0.89 |")
+    assert "make plank" not in block[0]  # the README keeps the summary columns

@@ -22,6 +22,9 @@ from torchrl_sketch.trainer.config import Config, make_config
 
 __all__ = [
     "ENVS",
+    "HOLDOUT_SPLITS",
+    "holdout_tasks",
+    "split_tasks",
     "OPTIMIZERS",
     "as_config",
     "make_world",
@@ -85,15 +88,70 @@ def task_subset(tasks: Any, sketches: Mapping[str, Sequence[str]]) -> dict[str, 
     return {t: sketches[t] for t in tasks}
 
 
-def make_sketch_env(cfg: Mapping | DictConfig, batch: int, seed: int) -> SketchEnv:
+# Named held-out splits (``env.holdout=<name>``): the paper's (§4.5) holds out the two
+# length-4 crafting tasks.
+HOLDOUT_SPLITS: dict[str, dict[str, list[str]]] = {"craft": {"paper": ["make bed", "make axe"]}}
+
+
+def holdout_tasks(env_cfg, sketches: Mapping[str, Sequence[str]]) -> list[str]:
+    """The held-out task names of ``env_cfg.holdout`` (a list, one name or a named split),
+    checked against the world's ``sketches``; ``[]`` when nothing is held out."""
+    h = env_cfg.holdout
+    if h is None:
+        return []
+    splits = HOLDOUT_SPLITS.get(env_cfg.name, {})
+    if isinstance(h, str):
+        h = splits.get(h, [h])
+    names = list(h)
+    unknown = [t for t in names if t not in sketches]
+    if unknown:
+        raise ValueError(
+            f"env.holdout: unknown task(s) {unknown}; this world's tasks: {list(sketches)}"
+            + (f"; named splits: {sorted(splits)}" if splits else "")
+        )
+    return names
+
+
+def split_tasks(cfg: Mapping | DictConfig, sketches: Mapping[str, Sequence[str]]):
+    """``(training tables, held-out tables)``: the tasks of ``env.tasks`` minus those of
+    ``env.holdout``, and the held-out ones. Every symbol of a held-out sketch must be in a
+    training sketch (else its subpolicy is never trained and zero-shot means nothing)."""
+    cfg = as_config(cfg)
+    chosen = task_subset(cfg.env.tasks, sketches)
+    held = holdout_tasks(cfg.env, sketches)
+    train = {t: sk for t, sk in chosen.items() if t not in held}
+    if not train:
+        raise ValueError(f"env.holdout={held} leaves no task to train on")
+    trained = {s for sk in train.values() for s in sk}
+    for t in held:
+        missing = [s for s in sketches[t] if s not in trained]
+        if missing:
+            raise ValueError(
+                f"env.holdout: the sketch of {t!r} uses {missing}, which no training task's "
+                f"sketch has: its subpolicy would never be trained"
+            )
+    return train, {t: list(sketches[t]) for t in held}
+
+
+def make_sketch_env(
+    cfg: Mapping | DictConfig, batch: int, seed: int, held_out: bool = False
+) -> SketchEnv:
     """The world of ``cfg.env`` behind its sketch layer (a continuous world gets the layer with
-    a separate ``"stop"`` entry)."""
+    a separate ``"stop"`` entry): the training tasks, or with ``held_out`` the tasks of
+    ``env.holdout``. Both share the padded sketch length, so a policy reading the sketch
+    reads either."""
     cfg = as_config(cfg)
     e = cfg.env
     world = make_world(cfg, batch, seed)
-    table = sketch_table(cfg, task_subset(e.tasks, world.rules.sketches))
+    train, held = split_tasks(cfg, world.rules.sketches)
+    if held_out and not held:
+        raise ValueError("held_out=True needs env.holdout (the tasks held out of training)")
+    table = sketch_table(cfg, held if held_out else train)
+    longest = max(len(sk) for sk in (*train.values(), *held.values()))
     common = {"max_steps": e.max_steps, "max_subtask_steps": table.max_subtask_steps,
               "reward_on": e.reward_on, "carry": carried_state(cfg)}  # fmt: skip
+    if held:  # one padded length for the training and the held-out tasks
+        common["max_sketch_len"] = longest
     if world.action_spec.dtype.is_floating_point:
         return ContinuousSketchEnv(
             world, table.sketches, table.symbols, quit_is_failure=e.quit_is_failure,

@@ -46,6 +46,7 @@ def identity(trainer) -> dict[str, Any]:
         "world": trainer.cfg.env.name,
         "symbols": list(trainer.env.symbols),
         "task_names": list(trainer.env.task_names),
+        "holdout": list(trainer.holdout),
     }
 
 

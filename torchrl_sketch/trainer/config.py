@@ -74,6 +74,7 @@ class EnvConfig:
     n_envs: int = 100  # worlds stepped together
     rules: str | None = None  # the world's rules/tasks YAML file; None: the packaged tables
     tasks: Any = None  # task names to train on (a list, or one name); None: all
+    holdout: Any = None  # tasks held out of training (a list, one name, or a named split: paper)
     max_steps: int = 100  # episode time limit (truncated after it)
     max_subtask_steps: int = 15  # low-level steps after which STOP is forced
     reward_on: str = "goal"  # goal | sketch_end

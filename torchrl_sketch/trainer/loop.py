@@ -22,6 +22,7 @@ from torchrl_sketch.trainer import checkpoint as ckpt
 from torchrl_sketch.trainer.builders import (
     LinearDecay,
     as_config,
+    holdout_tasks,
     make_collector,
     make_curriculum,
     make_optimizer,
@@ -71,6 +72,7 @@ class Trainer:
             )
         exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
         self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
+        self.holdout = holdout_tasks(cfg.env, self.env.world.rules.sketches)  # never trained on
         agent = build_agent(cfg, self.env)
         self.policy, self.actor, self.critic, self.loss = (
             agent.policy, agent.actor, agent.critic, agent.loss,
