@@ -163,4 +163,11 @@ def build_agent(cfg, env) -> Agent:
     return _entry(cfg).build(cfg, env)
 
 
-from torchrl_sketch.agents import independent, joint, modular, option_critic, q_automaton  # noqa: E402,F401  (registers them)
+from torchrl_sketch.agents import (  # noqa: E402,F401  (registers them)
+    adapt,
+    independent,
+    joint,
+    modular,
+    option_critic,
+    q_automaton,
+)

@@ -147,6 +147,17 @@ class IndependentAgentConfig(ModularAgentConfig):
 
 
 @dataclass
+class AdaptAgentConfig(ModularAgentConfig):
+    """Adaptation (paper §4.5): a high-level policy over a trained modular run's subpolicies,
+    for tasks without a sketch; the critic options are the modular agent's."""
+
+    name: str = "adapt"
+    source: str | None = None  # checkpoint.pt of the modular run whose subpolicies are used
+    max_options: int = 8  # subpolicies run per episode at most (the layer's free slots)
+    train_subpolicies: bool = False  # let the subpolicies keep training (default: frozen)
+
+
+@dataclass
 class JointAgentConfig(ModularAgentConfig):
     """The Joint baseline (paper §4.3): one policy over features and the sketch's encoding."""
 
@@ -193,6 +204,7 @@ class OptionCriticAgentConfig:
 
 
 AGENT_CONFIGS: dict[str, type] = {
+    "adapt": AdaptAgentConfig,
     "option_critic": OptionCriticAgentConfig,
     "q_automaton": QAutomatonAgentConfig,
     "modular": ModularAgentConfig,
