@@ -1,0 +1,171 @@
+"""Table 1 of the paper (arXiv 1611.01796, §4.5): multitask, zero-shot and adaptation on the
+crafting world's held-out tasks.
+
+For each agent and seed: train on the split's training tasks (``env.holdout``, the paper's
+``make bed`` and ``make axe`` by default), or take a checkpoint; evaluate the training tasks
+(multitask) and the held-out ones from their sketches (zero-shot, no parameter update); then
+adapt to the held-out tasks without their sketches: the modular agent by a high-level policy
+over its frozen subpolicies (``agent=adapt``), the Independent baseline by learning them from
+scratch on the same budget. Cells an agent does not have are the paper's "—", with the reason.
+Writes ``results/generalization/<agent>_seed<k>.json``, the adaptation curves as a PNG, and
+prints the table with mean and spread over seeds.
+
+Usage:
+    python benchmarks/generalization.py [--agents modular,joint,independent] [--seeds 0 1 2]
+        [--budget smoke|full] [--checkpoint PATH] [overrides ...]
+
+The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from torchrl_sketch.perf import tune_malloc
+from torchrl_sketch.train import CONF
+from torchrl_sketch.trainer import NoZeroShot, Trainer, evaluate, make_sketch_env, zero_shot
+from torchrl_sketch.trainer.builders import split_tasks
+from torchrl_sketch.trainer.logging import plot_learning_curve
+
+ROOT = Path(__file__).resolve().parents[1]
+# env steps for training and for adaptation, final evaluation episodes per task, evaluation
+# period (updates) of the adaptation run
+BUDGETS = {
+    "full": {"train": 30_000_000, "adapt": 10_000_000, "episodes": 500, "every": 25},
+    "smoke": {"train": 300_000, "adapt": 100_000, "episodes": 50, "every": 2},
+}
+ADAPTS = {"modular": "adapt", "independent": "independent"}  # the agent that adapts
+NO_CELL = {
+    "zero-shot": {
+        "independent": "a policy per task: none for a task it never saw",
+        "option_critic": "it never reads a sketch",
+    },  # fmt: skip
+    "adaptation": {"joint": "one policy over sketches: no options to choose among (the paper's —)"},
+}
+
+
+def _compose(overrides: list[str]) -> dict:
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
+    """One agent and seed: the three cells, their env steps and minutes."""
+    common = [f"seed={seed}", "logger=csv", "collector.max_episodes=null",
+              "collector.max_minutes=null", "eval.target_completion=null", *args.overrides]  # fmt: skip
+    train_cfg = _compose([f"recipe={args.recipe}", f"agent={agent}", f"env.holdout={args.holdout}",
+                          f"collector.max_frames={budget['train']}", "checkpoint.every=100",
+                          *common])  # fmt: skip
+    row: dict = {"agent": agent, "seed": seed, "holdout": None}
+    run_dir = out / f"{agent}_seed{seed}"
+    if args.checkpoint:
+        train_cfg["checkpoint"]["resume"] = args.checkpoint
+        train_cfg["collector"]["max_frames"] = 0  # evaluate the checkpoint as it is
+    start = time.perf_counter()
+    trainer = Trainer(train_cfg, run_dir=run_dir / "train", progress=True)
+    trainer.train()
+    row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes,
+                    "minutes": (time.perf_counter() - start) / 60}  # fmt: skip
+    row["holdout"] = list(trainer.holdout)
+    env = make_sketch_env(trainer.cfg, 1000, seed + 12345)
+    per_task = evaluate(env, trainer.eval_actor, budget["episodes"], mode=trainer.cfg.eval.mode)
+    row["multitask"] = float(per_task.mean())
+    row["multitask_per_task"] = dict(zip(env.task_names, per_task.tolist()))
+    try:
+        held = zero_shot(trainer, budget["episodes"])
+        row["zero-shot"], row["zero-shot_per_task"] = sum(held.values()) / len(held), held
+    except NoZeroShot:
+        row["zero-shot"], row["zero-shot_why"] = None, NO_CELL["zero-shot"].get(agent, "")
+    if agent not in ADAPTS:
+        row["adaptation"], row["adaptation_why"] = None, NO_CELL["adaptation"].get(agent, "")
+        return row
+    ckpt = run_dir / "train" / "checkpoint.pt"
+    if agent == "modular":
+        trainer.save_checkpoint(ckpt)
+        source = args.checkpoint or str(ckpt)
+        extra = [f"agent.source={source}"]
+    else:
+        extra = []
+    _, held_tables = split_tasks(trainer.cfg, trainer.env.world.rules.sketches)
+    tasks = "[" + ",".join(f"'{t}'" for t in held_tables) + "]"
+    adapt_cfg = _compose([f"recipe={args.recipe}", f"agent={ADAPTS[agent]}", f"env.tasks={tasks}",
+                          f"collector.max_frames={budget['adapt']}", "checkpoint.every=0",
+                          f"eval.every={budget['every']}", *extra, *common])  # fmt: skip
+    start = time.perf_counter()
+    adapter = Trainer(adapt_cfg, run_dir=run_dir / "adapt", progress=True)
+    adapter.train()
+    env = make_sketch_env(adapter.cfg, 1000, seed + 54321)
+    per_task = evaluate(env, adapter.eval_actor, budget["episodes"], mode=adapter.cfg.eval.mode)
+    row["adaptation"] = float(per_task.mean())
+    row["adaptation_per_task"] = dict(zip(env.task_names, per_task.tolist()))
+    row["adapt"] = {"frames": adapter.frames, "episodes": adapter.episodes,
+                    "minutes": (time.perf_counter() - start) / 60,
+                    "curve": [(h["frames"], h["completion"]) for h in adapter.history]}  # fmt: skip
+    plot_learning_curve(adapter.history, env.task_names, run_dir / "adaptation_curve.png",
+                        f"{agent}: adaptation to {', '.join(env.task_names)}", x="frames",
+                        xlabel="env steps")  # fmt: skip
+    return row
+
+
+def _cell(rows: list[dict], key: str) -> str:
+    values = [r[key] for r in rows if r.get(key) is not None]
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return f"{values[0]:.2f}"
+    return f"{statistics.mean(values):.2f} ± {statistics.stdev(values):.2f}"
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--agents", default="modular,joint,independent")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--budget", default="full", choices=sorted(BUDGETS))
+    p.add_argument("--recipe", default="fast")
+    p.add_argument("--holdout", default="paper")
+    p.add_argument("--checkpoint", default=None, help="a trained run to evaluate and adapt")
+    p.add_argument("--out", default="outputs/generalization")
+    p.add_argument("--results", default=str(ROOT / "results" / "generalization"))
+    p.add_argument("overrides", nargs="*")
+    args = p.parse_args(argv)
+    tune_malloc()
+    budget = BUDGETS[args.budget]
+    results, out = Path(args.results), Path(args.out)
+    results.mkdir(parents=True, exist_ok=True)
+    table: dict[str, list[dict]] = {}
+    for agent in [a for a in args.agents.split(",") if a]:
+        for seed in args.seeds:
+            row = run(agent, seed, budget, args, out)
+            row["budget"] = args.budget
+            (results / f"{agent}_seed{seed}.json").write_text(json.dumps(row, indent=1))
+            table.setdefault(agent, []).append(row)
+    print("| agent | multitask | 0-shot | adaptation | seeds | env steps (train / adapt) |")
+    print("|---|---|---|---|---|---|")
+    for agent, rows in table.items():
+        steps = f"{rows[0]['train']['frames']:,} / " + (
+            f"{rows[0]['adapt']['frames']:,}" if "adapt" in rows[0] else "—"
+        )
+        print(f"| {agent} | {_cell(rows, 'multitask')} | {_cell(rows, 'zero-shot')} | "
+              f"{_cell(rows, 'adaptation')} | {len(rows)} | {steps} |")  # fmt: skip
+    for agent, rows in table.items():
+        for key in ("zero-shot", "adaptation"):
+            why = rows[0].get(f"{key}_why")
+            if why:
+                print(f"{agent} {key}: — ({why})")
+    m = table.get("modular")
+    if m:
+        print(f"generalization: modular multitask {_cell(m, 'multitask')} zero-shot "
+              f"{_cell(m, 'zero-shot')} adaptation {_cell(m, 'adaptation')}")  # fmt: skip
+    return table
+
+
+if __name__ == "__main__":
+    main()

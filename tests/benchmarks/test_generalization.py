@@ -1,0 +1,40 @@
+"""benchmarks/generalization.py: the whole pipeline (train on the split, zero-shot,
+adaptation) on a tiny budget, its table, its last line and its result files."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+TINY = ["threads=1", "env.n_envs=16", "collector.frames_per_batch=320", "collector.max_frames=640",
+        "eval.episodes_per_task=2", "eval.n_envs=20"]  # fmt: skip
+
+
+def test_the_pipeline_fills_the_cells_each_agent_has(tmp_path, capsys):
+    from generalization import main
+
+    threads = torch.get_num_threads()
+    try:
+        table = main(["--budget", "smoke", "--agents", "modular,joint,independent",
+                      "--out", str(tmp_path / "out"), "--results", str(tmp_path / "res"), *TINY])  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    out = capsys.readouterr().out.strip().splitlines()
+    m = table["modular"][0]
+    assert out[-1] == (f"generalization: modular multitask {m['multitask']:.2f} zero-shot "
+                       f"{m['zero-shot']:.2f} adaptation {m['adaptation']:.2f}")  # fmt: skip
+    assert m["holdout"] == ["make bed", "make axe"] and set(m["zero-shot_per_task"]) == set(
+        m["holdout"]
+    )
+    assert m["train"]["frames"] == 640 and m["adapt"]["frames"] == 640
+    assert table["joint"][0]["adaptation"] is None and table["joint"][0]["zero-shot"] is not None
+    assert table["independent"][0]["zero-shot"] is None
+    assert "independent zero-shot: — (a policy per task" in "\n".join(out)
+    saved = json.loads((tmp_path / "res" / "modular_seed0.json").read_text())
+    assert saved["multitask"] == m["multitask"] and len(saved["multitask_per_task"]) == 8
+    assert (tmp_path / "out" / "modular_seed0" / "adaptation_curve.png").stat().st_size > 0
