@@ -5,8 +5,8 @@ For each agent and seed: train on the split's training tasks (``env.holdout``, t
 ``make bed`` and ``make axe`` by default), or take a checkpoint; evaluate the training tasks
 (multitask) and the held-out ones from their sketches (zero-shot, no parameter update); then
 adapt to the held-out tasks without their sketches: the modular agent by a high-level policy
-over its frozen subpolicies (``agent=adapt``), the Independent baseline by learning them from
-scratch on the same budget. Cells an agent does not have are the paper's "—", with the reason.
+over its frozen subpolicies (``agent=adapt``), the option-critic by new option values over its
+frozen options, the Independent baseline by learning them from scratch on the same budget. Cells an agent does not have are the paper's "—", with the reason.
 Writes ``results/generalization/<agent>_seed<k>.json``, the adaptation curves as a PNG, and
 prints the table with mean and spread over seeds.
 
@@ -41,7 +41,10 @@ BUDGETS = {
     "full": {"train": 30_000_000, "adapt": 10_000_000, "episodes": 500, "every": 25},
     "smoke": {"train": 300_000, "adapt": 100_000, "episodes": 50, "every": 2},
 }
-ADAPTS = {"modular": "adapt", "independent": "independent"}  # the agent that adapts
+# the agent that adapts: a high-level policy over the modular run's subpolicies; new option
+# values over the option-critic run's frozen options; Independent learns from scratch
+ADAPTS = {"modular": "adapt", "option_critic": "option_critic", "independent": "independent"}
+AGENT_OVERRIDES = {"option_critic": ["curriculum=no_length"]}  # the paper's curriculum for it
 NO_CELL = {
     "zero-shot": {
         "independent": "a policy per task: none for a task it never saw",
@@ -60,7 +63,8 @@ def _compose(overrides: list[str]) -> dict:
 def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     """One agent and seed: the three cells, their env steps and minutes."""
     common = [f"seed={seed}", "logger=csv", "collector.max_episodes=null",
-              "collector.max_minutes=null", "eval.target_completion=null", *args.overrides]  # fmt: skip
+              "collector.max_minutes=null", "eval.target_completion=null",
+              *AGENT_OVERRIDES.get(agent, []), *args.overrides]  # fmt: skip
     train_cfg = _compose([f"recipe={args.recipe}", f"agent={agent}", f"env.holdout={args.holdout}",
                           f"collector.max_frames={budget['train']}", "checkpoint.every=100",
                           *common])  # fmt: skip
@@ -88,10 +92,9 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
         row["adaptation"], row["adaptation_why"] = None, NO_CELL["adaptation"].get(agent, "")
         return row
     ckpt = run_dir / "train" / "checkpoint.pt"
-    if agent == "modular":
+    if agent in ("modular", "option_critic"):
         trainer.save_checkpoint(ckpt)
-        source = args.checkpoint or str(ckpt)
-        extra = [f"agent.source={source}"]
+        extra = [f"agent.source={args.checkpoint or ckpt}"]
     else:
         extra = []
     _, held_tables = split_tasks(trainer.cfg, trainer.env.world.rules.sketches)
@@ -126,7 +129,7 @@ def _cell(rows: list[dict], key: str) -> str:
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--agents", default="modular,joint,independent")
+    p.add_argument("--agents", default="modular,joint,independent,option_critic")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--budget", default="full", choices=sorted(BUDGETS))
     p.add_argument("--recipe", default="fast")

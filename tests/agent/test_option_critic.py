@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from tests.helpers import cliff_cfg
@@ -122,3 +123,20 @@ def test_the_cliff_world_gets_continuous_options_that_never_stop():
     td = env.rollout(5, t.actor, break_when_any_done=False)
     assert td["action"].shape == (2, 5, 8) and bool((td["stop"] == 0).all())
     assert bool((td["option"] >= 0).all() and (td["option"] < 3).all())
+
+
+def test_adaptation_trains_new_option_values_over_the_sources_frozen_options(tmp_path):
+    Trainer(cfg(agent={"name": "option_critic", "n_options": 5}, env={"holdout": "paper"},
+                checkpoint={"every": 2}), run_dir=tmp_path).train()  # fmt: skip
+    source = str(tmp_path / "checkpoint.pt")
+    t = Trainer(cfg(agent={"name": "option_critic", "source": source},
+                    env={"tasks": ["make bed", "make axe"]}))  # fmt: skip
+    assert t.policy.n_options == 5 and len(t.env.task_names) == 2
+    saved = torch.load(source, weights_only=True)["policy"]
+    assert all(torch.equal(v, t.policy.state_dict()[k]) for k, v in saved.items())
+    values = [p.detach().clone() for p in t.critic.parameters()]
+    t.train()
+    assert all(torch.equal(v, t.policy.state_dict()[k]) for k, v in saved.items())  # frozen
+    assert not all(torch.equal(a, b) for a, b in zip(values, t.critic.parameters()))
+    with pytest.raises(ValueError, match="agent.source has 5 options"):
+        Trainer(cfg(agent={"name": "option_critic", "source": source, "n_options": 3}))

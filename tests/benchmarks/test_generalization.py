@@ -20,7 +20,7 @@ def test_the_pipeline_fills_the_cells_each_agent_has(tmp_path, capsys):
 
     threads = torch.get_num_threads()
     try:
-        table = main(["--budget", "smoke", "--agents", "modular,joint,independent",
+        table = main(["--budget", "smoke", "--agents", "modular,joint,independent,option_critic",
                       "--out", str(tmp_path / "out"), "--results", str(tmp_path / "res"), *TINY])  # fmt: skip
     finally:
         torch.set_num_threads(threads)
@@ -34,6 +34,8 @@ def test_the_pipeline_fills_the_cells_each_agent_has(tmp_path, capsys):
     assert m["train"]["frames"] == 640 and m["adapt"]["frames"] == 640
     assert table["joint"][0]["adaptation"] is None and table["joint"][0]["zero-shot"] is not None
     assert table["independent"][0]["zero-shot"] is None
+    oc = table["option_critic"][0]
+    assert oc["zero-shot"] is None and oc["adaptation"] is not None and oc["adapt"]["frames"] == 640
     assert "independent zero-shot: — (a policy per task" in "\n".join(out)
     saved = json.loads((tmp_path / "res" / "modular_seed0.json").read_text())
     assert saved["multitask"] == m["multitask"] and len(saved["multitask_per_task"]) == 8

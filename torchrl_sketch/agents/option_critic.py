@@ -7,9 +7,17 @@ sketch layer runs one task-unique symbol per task and one subtask per episode (a
 Independent baseline's), so the only STOP is never taken (the options' actions are the world's)
 and the layer only carries the option in force from step to step. The paper trains it with
 the length-weighted curriculum and every task active from the start: ``curriculum=no_length``.
+
+Adaptation (paper §4.5): with ``agent.source`` (an option-critic run's checkpoint) the options
+are the source's, frozen unless ``agent.train_options``, and only new option values (the
+policy over options, for this run's tasks) learn.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
+
+import torch
 
 from torchrl_sketch.agents import Agent, register_agent
 from torchrl_sketch.agents.independent import independent_sketches
@@ -25,10 +33,38 @@ def reads_index(cfg, obs_dim: int) -> bool:
     return first_layer_for(cfg.agent.first_layer, obs_dim) == "sparse"
 
 
-def n_options(cfg, env) -> int:
-    """``agent.n_options``, or (0) the number of symbols in the run's tasks' own sketches."""
+def _source_state(cfg) -> dict | None:
+    """The policy state of ``agent.source`` (adaptation), checked to be an option-critic run
+    of this world; None without a source."""
+    a = cfg.agent
+    if not a.source:
+        return None
+    path = Path(a.source)
+    if not path.is_file():
+        raise ValueError(f"agent.source={a.source!r}: no such checkpoint")
+    state = torch.load(path, weights_only=True)
+    if not isinstance(state, dict) or "policy" not in state:
+        raise ValueError(f"agent.source={a.source!r} is not a torchrl-sketch checkpoint")
+    if state.get("world") != cfg.env.name:
+        raise ValueError(
+            f"agent.source={a.source!r} was trained on the {state.get('world')!r} world, this "
+            f"run is on {cfg.env.name!r}"
+        )
+    if "intra.log_std" not in state["policy"] and "intra.b2" not in state["policy"]:
+        raise ValueError(f"agent.source={a.source!r} is not an option-critic run")
+    return state["policy"]
+
+
+def n_options(cfg, env, source: dict | None = None) -> int:
+    """``agent.n_options``, the source run's (adaptation), or (0) the number of symbols in the
+    run's tasks' own sketches."""
     if cfg.agent.n_options < 0:
         raise ValueError(f"agent.n_options={cfg.agent.n_options}: expected 0 (auto) or more")
+    if source is not None:
+        k = int((source.get("intra.b2", source.get("intra.log_std"))).shape[0])
+        if cfg.agent.n_options not in (0, k):
+            raise ValueError(f"agent.n_options={cfg.agent.n_options}: agent.source has {k} options")
+        return k
     if cfg.agent.n_options:
         return int(cfg.agent.n_options)
     own = env.world.rules.sketches
@@ -41,7 +77,8 @@ def build_option_critic(cfg, env) -> Agent:
     """The option-critic agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
     a, c = cfg.agent, cfg.loss
     obs_dim = env.observation_spec["observation"].shape[-1]
-    k, n_tasks = n_options(cfg, env), len(env.task_names)
+    source = _source_state(cfg)
+    k, n_tasks = n_options(cfg, env, source), len(env.task_names)
     if "stop" in env.full_action_spec.keys():  # continuous torques
         spec = env.full_action_spec["action"]
         low, high = float(spec.space.low.min()), float(spec.space.high.max())
@@ -66,6 +103,16 @@ def build_option_critic(cfg, env) -> Agent:
         policy = OptionPolicy(k, obs_dim, env.n_actions - 1, hidden=a.hidden,
                               termination_hidden=a.termination_hidden, first_layer=layer)  # fmt: skip
         values = OptionValues(k, n_tasks, obs_dim, hidden=a.hidden, first_layer=layer)
+    if source is not None:  # adaptation: the source's options, new option values
+        try:
+            policy.load_state_dict(source)
+        except RuntimeError as err:
+            raise ValueError(
+                f"agent.source={a.source!r}: its options do not fit this agent (agent.hidden, "
+                f"agent.termination_hidden, agent.first_layer must match): {err}"
+            ) from err
+        if not a.train_options:
+            policy.requires_grad_(False)
     actor = OptionCriticActor(policy, values, eps=a.eps)
     loss = OptionCriticLoss(
         actor, values, gamma=c.gamma, termination_reg=a.termination_reg,

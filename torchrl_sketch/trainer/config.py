@@ -201,6 +201,8 @@ class OptionCriticAgentConfig:
     log_std_init: float = -0.5  # continuous options
     min_std: float = 0.0  # continuous options
     obs_norm: bool = True  # continuous options: standardize observations
+    source: str | None = None  # adaptation: checkpoint.pt of an option-critic run whose options ...
+    train_options: bool = False  # ... stay frozen (only the policy over options learns) unless true
 
 
 AGENT_CONFIGS: dict[str, type] = {
