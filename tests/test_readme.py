@@ -12,5 +12,6 @@ BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
 
 
 @pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_the_snippet_runs(index):
+def test_the_snippet_runs(index, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # what a snippet writes (outputs/...) stays out of the checkout
     exec(compile(BLOCKS[index], f"README.md python block {index}", "exec"), {})

@@ -64,3 +64,18 @@ def test_bad_splits_are_refused_naming_what_is_wrong():
         Trainer(cfg(env={"tasks": ["make plank", "make cloth"], "holdout": ["make plank"]}))
     with pytest.raises(ValueError, match="zero-shot needs env.holdout"):
         zero_shot(Trainer(cfg(env={"holdout": None})))
+
+
+def test_a_user_defined_task_from_existing_symbols_runs_zero_shot(tmp_path):
+    from importlib.resources import files
+
+    text = (files("torchrl_sketch.envs") / "data" / "craft.yaml").read_text()
+    ladder = ("  - {name: make ladder, goal: ladder, "
+              "sketch: [get_wood, use_toolshed, get_wood, use_workbench, use_factory]}\n")  # fmt: skip
+    rules = tmp_path / "my_craft.yaml"
+    rules.write_text(text.rstrip("\n") + "\n" + ladder)
+    t = Trainer(cfg(env={"rules": str(rules), "holdout": "make ladder"}))
+    assert "make ladder" not in t.env.task_names and len(t.env.task_names) == 10
+    t.train()
+    per_task = zero_shot(t, episodes_per_task=2, n_envs=8)
+    assert list(per_task) == ["make ladder"] and 0 <= per_task["make ladder"] <= 1
