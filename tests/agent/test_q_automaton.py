@@ -84,16 +84,20 @@ def test_epsilon_falls_with_env_steps_and_the_target_copies_every_target_every_s
 
 
 def test_resume_is_exact_with_the_replay_buffer(tmp_path):
-    full = Trainer(cfg(collector={"max_updates": 6}), run_dir=tmp_path / "full")
+    agent = {"name": "q_automaton", "learn_starts": 64, "batch_size": 32, "buffer_size": 400,
+             "target_every": 3, "loss_function": "l2"}  # fmt: skip
+    full = Trainer(cfg(agent=agent, collector={"max_updates": 6}), run_dir=tmp_path / "full")
     full.train()
-    part = Trainer(cfg(checkpoint={"every": 3}, collector={"max_updates": 3}),
+    part = Trainer(cfg(agent=agent, checkpoint={"every": 3}, collector={"max_updates": 3}),
                    run_dir=tmp_path / "part")  # fmt: skip
     part.train()
-    assert len(part.learner.buffer) == 480 and part.learner.grad_steps > 0
-    resumed = Trainer(cfg(collector={"max_updates": 6},
+    # 480 transitions in 400 places: saved after the buffer wrapped around
+    assert len(part.learner.buffer) == 400 and part.learner.grad_steps > 0
+    resumed = Trainer(cfg(agent=agent, collector={"max_updates": 6},
                           checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
+    assert torch.equal(resumed.learner.buffer[:400]["action"], part.learner.buffer[:400]["action"])
     resumed.train()
-    assert len(resumed.learner.buffer) == 500  # wrapped around
+    assert len(resumed.learner.buffer) == 400
     assert resumed.learner.grad_steps == full.learner.grad_steps
     for a, b in zip(resumed.policy.parameters(), full.policy.parameters()):
         assert torch.equal(a, b)
