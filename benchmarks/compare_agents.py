@@ -6,7 +6,8 @@ Usage:
     python benchmarks/compare_agents.py --env craft --recipe fast --frames 10000000
         [--agents modular,joint,...] [--table-only] [--readme] [overrides ...]
 
-``--table-only`` prints the table of the result files already there (several calls may each
+The option-critic trains with ``--oc-curriculum`` (default ``no_length``, the paper's: every
+task active from the start). ``--table-only`` prints the table of the result files already there (several calls may each
 train some agents, on separate cores: ``--agents modular,joint threads=1``). The last line reads
 ``<world> agents at <F> env steps: modular <M>, joint <J>, ...``.
 """
@@ -76,6 +77,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--minutes", type=float, default=120.0, help="time cap per agent")
     p.add_argument("--agents", default=",".join(ORDER))
     p.add_argument("--results", default=None, help="default: results/<env>_agents")
+    p.add_argument("--oc-curriculum", default="no_length",
+                   help="the option-critic's curriculum group (the paper's: no_length)")
     p.add_argument("--table-only", action="store_true")
     p.add_argument("--readme", action="store_true", help="also write the table into the README")
     p.add_argument("overrides", nargs="*")
@@ -91,7 +94,9 @@ def main(argv: list[str] | None = None) -> None:
             train_one(
                 ["--agent", agent, "--recipe", args.recipe, "--frames", str(args.frames),
                  "--minutes", str(args.minutes), "--target", "2", "--results", str(results),
-                 "--out", f"outputs/compare_{args.env}", *args.overrides],
+                 "--out", f"outputs/compare_{args.env}",
+                 *([f"curriculum={args.oc_curriculum}"] if agent == "option_critic" else []),
+                 *args.overrides],
                 env=args.env,
             )  # fmt: skip
     print(table(args.env, args.recipe, results))
