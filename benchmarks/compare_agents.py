@@ -4,7 +4,7 @@ multitask column): trains each with ``craft_multitask.py`` (or the maze's), writ
 
 Usage:
     python benchmarks/compare_agents.py --env craft --recipe fast --frames 10000000
-        [--agents modular,joint,...] [--table-only] [--readme] [overrides ...]
+        [--agents modular,joint,...] [--table-only] [--readme] [--plot PNG] [overrides ...]
 
 The option-critic trains with ``--oc-curriculum`` (default ``no_length``, the paper's: every
 task active from the start). ``--table-only`` prints the table of the result files already there (several calls may each
@@ -54,6 +54,41 @@ def table(env: str, recipe: str, results: Path) -> str:
     return "\n".join(lines)
 
 
+def plot(env: str, recipe: str, results: Path, path: Path) -> Path:
+    """Mean completion of every agent against env steps (its periodic evaluations and the
+    final one), as a PNG (paper Fig. 3a/b)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for agent in ORDER:
+        f = results / f"{agent}_{recipe}.json"
+        if not f.is_file():
+            continue
+        r = json.loads(f.read_text())
+        pts = [(h["frames"], h["completion"]) for h in r["history"] if "frames" in h]
+        if not pts:
+            continue
+        xs, ys = zip(*sorted(pts))
+        (line,) = ax.plot(xs, ys, label=f"{agent} ({r['mean']:.2f})")
+        best = r.get("best")
+        if agent == "q_automaton" and best:  # the paper reports its best iteration
+            ax.plot([best["frames"]], [best["completion"]], "*", ms=12, color=line.get_color())
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("mean completion (fresh worlds)")
+    ax.set_ylim(0, 1)
+    ax.set_title(f"{env} world, recipe {recipe}: every agent at one env-step budget (one seed)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_readme(env: str, recipe: str, results: Path, readme: Path = ROOT / "README.md") -> None:
     """Replaces the README's block between ``<!-- agents:<env>:<recipe> -->`` and
     ``<!-- /agents:<env>:<recipe> -->`` with the table without its per-task columns."""
@@ -81,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
                    help="the option-critic's curriculum group (the paper's: no_length)")
     p.add_argument("--table-only", action="store_true")
     p.add_argument("--readme", action="store_true", help="also write the table into the README")
+    p.add_argument("--plot", default=None, help="also plot the curves to this PNG")
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     results = Path(args.results or ROOT / "results" / f"{args.env}_agents")
@@ -102,6 +138,8 @@ def main(argv: list[str] | None = None) -> None:
     print(table(args.env, args.recipe, results))
     if args.readme:
         write_readme(args.env, args.recipe, results)
+    if args.plot:
+        print(f"figure: {plot(args.env, args.recipe, results, Path(args.plot))}")
     rows = {a: json.loads((results / f"{a}_{args.recipe}.json").read_text())
             for a in ORDER if (results / f"{a}_{args.recipe}.json").is_file()}  # fmt: skip
     budget = {r["frames"] for r in rows.values()}
