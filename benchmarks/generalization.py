@@ -130,7 +130,7 @@ def _cell(rows: list[dict], key: str) -> str:
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--agents", default="modular,joint,independent,option_critic")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--seeds", default="0", help="comma-separated seeds, e.g. 0,1,2")
     p.add_argument("--budget", default="full", choices=sorted(BUDGETS))
     p.add_argument("--recipe", default="fast")
     p.add_argument("--holdout", default="paper")
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict:
     results.mkdir(parents=True, exist_ok=True)
     table: dict[str, list[dict]] = {}
     for agent in [a for a in args.agents.split(",") if a]:
-        for seed in args.seeds:
+        for seed in [int(x) for x in args.seeds.split(",") if x]:
             row = run(agent, seed, budget, args, out)
             row["budget"] = args.budget
             (results / f"{agent}_seed{seed}.json").write_text(json.dumps(row, indent=1))
