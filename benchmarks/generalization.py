@@ -11,7 +11,7 @@ Writes ``results/generalization/<agent>_seed<k>.json``, the adaptation curves as
 prints the table with mean and spread over seeds.
 
 Usage:
-    python benchmarks/generalization.py [--agents modular,joint,independent] [--seeds 0 1 2]
+    python benchmarks/generalization.py [--agents modular,joint,independent,option_critic] [--seeds 0,1,2]
         [--budget smoke|full] [--checkpoint PATH] [overrides ...]
 
 The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
