@@ -112,8 +112,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--minutes", type=float, default=120.0, help="time cap per agent")
     p.add_argument("--agents", default=",".join(ORDER))
     p.add_argument("--results", default=None, help="default: results/<env>_agents")
-    p.add_argument("--oc-curriculum", default="no_length",
-                   help="the option-critic's curriculum group (the paper's: no_length)")
+    p.add_argument(
+        "--oc-curriculum",
+        default="no_length",
+        help="the option-critic's curriculum group (the paper's: no_length)",
+    )
     p.add_argument("--table-only", action="store_true")
     p.add_argument("--readme", action="store_true", help="also write the table into the README")
     p.add_argument("--plot", default=None, help="also plot the curves to this PNG")
