@@ -20,7 +20,8 @@ TINY = ["threads=1", "env.n_envs=8", "collector.frames_per_batch=80", "collector
         "agent.learn_starts=32"]  # fmt: skip
 
 
-@pytest.mark.parametrize("agent", sorted(AGENTS))
+# every agent that learns the multitask setting (adapt learns held-out tasks over a source run)
+@pytest.mark.parametrize("agent", sorted(a for a in AGENTS if a != "adapt"))
 def test_every_agent_runs_the_crafting_benchmark(agent, tmp_path, capsys):
     from craft_multitask import main
 

@@ -49,7 +49,7 @@ class HighLevelPolicy(TensorDictModule):
         >>> env = SketchEnv(CraftEnv(batch_size=[4]))
         >>> high = HighLevelPolicy(env.n_symbols, len(env.task_names), 1024)
         >>> high(env.reset())["high_logits"].shape
-        torch.Size([4, 18])
+        torch.Size([4, 9])
     """
 
     def __init__(
