@@ -12,7 +12,7 @@ prints the table with mean and spread over seeds.
 
 Usage:
     python benchmarks/generalization.py [--agents modular,joint,independent,option_critic] [--seeds 0,1,2]
-        [--budget smoke|full] [--checkpoint PATH] [overrides ...]
+        [--budget smoke|full] [--checkpoint PATH] [--table-only] [overrides ...]
 
 The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
 """
@@ -137,6 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--checkpoint", default=None, help="a trained run to evaluate and adapt")
     p.add_argument("--out", default="outputs/generalization")
     p.add_argument("--results", default=str(ROOT / "results" / "generalization"))
+    p.add_argument("--table-only", action="store_true", help="the table of the result files there")
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     tune_malloc()
@@ -146,9 +147,14 @@ def main(argv: list[str] | None = None) -> dict:
     table: dict[str, list[dict]] = {}
     for agent in [a for a in args.agents.split(",") if a]:
         for seed in [int(x) for x in args.seeds.split(",") if x]:
+            f = results / f"{agent}_seed{seed}.json"
+            if args.table_only:
+                if f.is_file():
+                    table.setdefault(agent, []).append(json.loads(f.read_text()))
+                continue
             row = run(agent, seed, budget, args, out)
             row["budget"] = args.budget
-            (results / f"{agent}_seed{seed}.json").write_text(json.dumps(row, indent=1))
+            f.write_text(json.dumps(row, indent=1))
             table.setdefault(agent, []).append(row)
     print("| agent | multitask | 0-shot | adaptation | seeds | env steps (train / adapt) |")
     print("|---|---|---|---|---|---|")
