@@ -39,3 +39,22 @@ def cliff_cfg(**over):
     for k, v in over.items():
         cfg[k] = {**cfg.get(k, {}), **v}
     return cfg
+
+
+def assert_resume_exact(cfg, tmp_path, params=lambda t: list(t.policy.parameters())):
+    """4 updates in one run equal 2 updates, a checkpoint, and 2 more resumed from it.
+
+    ``cfg(**groups)`` builds a training config (each keyword updates its group); ``params``
+    picks the tensors compared from a trainer.
+    """
+    from torchrl_sketch.trainer import Trainer
+
+    full = Trainer(cfg(collector={"max_updates": 4}), run_dir=tmp_path / "full")
+    full.train()
+    part = Trainer(cfg(checkpoint={"every": 2}), run_dir=tmp_path / "part")
+    part.train()
+    resumed = Trainer(cfg(collector={"max_updates": 4},
+                          checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
+    resumed.train()
+    for a, b in zip(params(resumed), params(full)):
+        assert torch.equal(a, b)

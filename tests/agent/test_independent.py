@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from tests.helpers import assert_resume_exact
 from torchrl_sketch.trainer import Trainer
 
 TASKS = ["make plank", "make stick", "make cloth"]
@@ -54,12 +55,4 @@ def test_a_gradient_step_on_one_task_leaves_every_other_tasks_parameters(critic)
 
 
 def test_resume_is_exact(tmp_path):
-    full = Trainer(cfg(collector={"max_updates": 4}), run_dir=tmp_path / "full")
-    full.train()
-    part = Trainer(cfg(checkpoint={"every": 2}), run_dir=tmp_path / "part")
-    part.train()
-    resumed = Trainer(cfg(collector={"max_updates": 4},
-                          checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
-    resumed.train()
-    for a, b in zip(resumed.policy.parameters(), full.policy.parameters()):
-        assert torch.equal(a, b)
+    assert_resume_exact(cfg, tmp_path)

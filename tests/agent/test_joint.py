@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from tests.helpers import cliff_cfg
+from tests.helpers import assert_resume_exact, cliff_cfg
 from torchrl_sketch.modules.joint import SketchEncoding
 from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.builders import make_sketch_env
@@ -66,15 +66,7 @@ def test_sparse_and_dense_first_layers_are_the_same_function():
 
 
 def test_resume_is_exact(tmp_path):
-    full = Trainer(cfg(collector={"max_updates": 4}), run_dir=tmp_path / "full")
-    full.train()
-    part = Trainer(cfg(checkpoint={"every": 2}), run_dir=tmp_path / "part")
-    part.train()
-    resumed = Trainer(cfg(collector={"max_updates": 4},
-                          checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
-    resumed.train()
-    for a, b in zip(resumed.policy.parameters(), full.policy.parameters()):
-        assert torch.equal(a, b)
+    assert_resume_exact(cfg, tmp_path)
 
 
 def test_the_cliff_world_gets_a_continuous_joint_policy():

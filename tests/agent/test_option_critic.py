@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.helpers import cliff_cfg
+from tests.helpers import assert_resume_exact, cliff_cfg
 from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.builders import make_sketch_env
 
@@ -103,16 +103,9 @@ def test_returns_bootstrap_from_the_value_on_arrival():
 
 
 def test_resume_is_exact(tmp_path):
-    full = Trainer(cfg(collector={"max_updates": 4}), run_dir=tmp_path / "full")
-    full.train()
-    part = Trainer(cfg(checkpoint={"every": 2}), run_dir=tmp_path / "part")
-    part.train()
-    resumed = Trainer(cfg(collector={"max_updates": 4},
-                          checkpoint={"resume": str(tmp_path / "part" / "checkpoint.pt")}))  # fmt: skip
-    resumed.train()
-    for a, b in zip([*resumed.policy.parameters(), *resumed.critic.parameters()],
-                    [*full.policy.parameters(), *full.critic.parameters()]):  # fmt: skip
-        assert torch.equal(a, b)
+    assert_resume_exact(
+        cfg, tmp_path, params=lambda t: [*t.policy.parameters(), *t.critic.parameters()]
+    )
 
 
 def test_the_cliff_world_gets_continuous_options_that_never_stop():

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import torch
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.objectives import LossModule
@@ -29,6 +31,7 @@ __all__ = [
     "build_agent",
     "carried_state",
     "paper_sketches",
+    "read_source",
     "reads_index",
     "register_agent",
     "sketch_table",
@@ -146,6 +149,24 @@ def _entry(cfg) -> AgentEntry:
 def sketch_table(cfg, sketches: dict[str, list[str]]) -> SketchTable:
     """The sketch table of the agent ``cfg.agent.name`` for the tasks' ``sketches``."""
     return _entry(cfg).sketches(cfg, sketches)
+
+
+def read_source(cfg) -> dict:
+    """The checkpoint ``agent.source`` names (an adapting agent's trained run), checked to be a
+    torchrl-sketch checkpoint of this run's world."""
+    source = cfg.agent.source
+    path = Path(source)
+    if not path.is_file():
+        raise ValueError(f"agent.source={source!r}: no such checkpoint")
+    state = torch.load(path, weights_only=True)
+    if not isinstance(state, dict) or "policy" not in state:
+        raise ValueError(f"agent.source={source!r} is not a torchrl-sketch checkpoint")
+    if state.get("world") != cfg.env.name:
+        raise ValueError(
+            f"agent.source={source!r} was trained on the {state.get('world')!r} world, this "
+            f"run is on {cfg.env.name!r}"
+        )
+    return state
 
 
 def carried_state(cfg) -> dict[str, int]:

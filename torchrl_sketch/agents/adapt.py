@@ -10,14 +10,9 @@ loss are the modular agent's actor-critic (:class:`~torchrl_sketch.objectives.ad
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import torch
-
-from torchrl_sketch.agents import Agent, SketchTable, register_agent
-from torchrl_sketch.agents.modular import _critic, first_layer_for, reads_index, sparse_critic_for
+from torchrl_sketch.agents import Agent, SketchTable, read_source, register_agent
+from torchrl_sketch.agents.modular import discrete_critic, first_layer_for, reads_index
 from torchrl_sketch.modules.adapt import AdaptationActor, HighLevelPolicy
-from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SketchPolicy
 from torchrl_sketch.objectives.adapt import HighLevelLoss
 
@@ -38,17 +33,7 @@ def _source_policy(cfg, env, obs_dim: int, layer: str) -> SketchPolicy:
     a = cfg.agent
     if not a.source:
         raise ValueError("agent=adapt needs agent.source=<checkpoint.pt of a trained modular run>")
-    path = Path(a.source)
-    if not path.is_file():
-        raise ValueError(f"agent.source={a.source!r}: no such checkpoint")
-    state = torch.load(path, weights_only=True)
-    if not isinstance(state, dict) or "policy" not in state:
-        raise ValueError(f"agent.source={a.source!r} is not a torchrl-sketch checkpoint")
-    if state.get("world") != cfg.env.name:
-        raise ValueError(
-            f"agent.source={a.source!r} was trained on the {state.get('world')!r} world, this "
-            f"run is on {cfg.env.name!r}"
-        )
+    state = read_source(cfg)
     if list(state.get("symbols", [])) != list(env.symbols):
         raise ValueError(
             f"agent.source={a.source!r} has the symbols {state.get('symbols')}, this world "
@@ -79,10 +64,7 @@ def build_adapt(cfg, env) -> Agent:
     high = HighLevelPolicy(len(env.symbols), len(env.task_names), obs_dim, hidden=a.hidden,
                            first_layer=layer, end_bias=a.stop_bias)  # fmt: skip
     actor = AdaptationActor(high, low)
-    if a.critic_hidden:
-        critic = _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
-    else:
-        critic = _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    critic = discrete_critic(a, env, obs_dim, layer)
     loss = HighLevelLoss(
         actor, critic, gamma=c.gamma, lmbda=c.lmbda, entropy_coef=c.entropy_coef,
         critic_coef=c.critic_coef, normalize_advantage=c.normalize_advantage,

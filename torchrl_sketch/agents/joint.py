@@ -13,9 +13,10 @@ from torchrl_sketch.agents import Agent, register_agent
 from torchrl_sketch.agents.modular import (
     _critic,
     _loss,
+    discrete_critic,
     first_layer_for,
     reads_index,
-    sparse_critic_for,
+    require_index,
 )
 from torchrl_sketch.modules.gaussian import ContinuousSketchActor
 from torchrl_sketch.modules.joint import ContinuousJointPolicy, JointPolicy
@@ -32,11 +33,7 @@ def build_joint(cfg, env) -> Agent:
     a = cfg.agent
     obs_dim = env.observation_spec["observation"].shape[-1]
     n_symbols, max_len = len(env.symbols), int(env.max_sketch_len)
-    if reads_index(cfg, obs_dim) and "observation_index" not in env.observation_spec.keys():
-        raise ValueError(
-            f"agent.first_layer={a.first_layer!r} reads the non-zero features a world emits, and "
-            f"the {type(env.world).__name__} does not emit them: use first_layer=dense"
-        )
+    require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
         spec = env.full_action_spec["action"]
         low, high = float(spec.space.low.min()), float(spec.space.high.max())
@@ -55,8 +52,5 @@ def build_joint(cfg, env) -> Agent:
     policy = JointPolicy(n_symbols, max_len, obs_dim, env.n_actions, hidden=a.hidden,
                          stop_bias=a.stop_bias, first_layer=layer)  # fmt: skip
     actor = make_actor(policy)
-    if a.critic_hidden:
-        critic = _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
-    else:
-        critic = _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    critic = discrete_critic(a, env, obs_dim, layer)
     return Agent(policy, actor, critic, _loss(SketchActorCriticLoss, actor, critic, cfg))

@@ -19,7 +19,15 @@ from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SketchPolicy, make_actor
 from torchrl_sketch.objectives import ContinuousSketchLoss, SketchActorCriticLoss
 
-__all__ = ["build_modular", "critic_steps", "first_layer_for", "reads_index", "sparse_critic_for"]
+__all__ = [
+    "build_modular",
+    "critic_steps",
+    "discrete_critic",
+    "first_layer_for",
+    "reads_index",
+    "require_index",
+    "sparse_critic_for",
+]
 
 
 def critic_steps(agent_cfg, env) -> int:
@@ -52,6 +60,27 @@ def reads_index(cfg, obs_dim: int) -> bool:
     return layer == "sparse" or sparse_critic_for(a.sparse_critic, layer)
 
 
+def require_index(cfg, env, needed: bool) -> None:
+    """Raises where the agent reads the world's non-zero features (``needed``) and ``env``'s
+    world does not emit them."""
+    if needed and "observation_index" not in env.observation_spec.keys():
+        a = cfg.agent
+        critic = f" / agent.sparse_critic={a.sparse_critic!r}" if "sparse_critic" in a else ""
+        raise ValueError(
+            f"agent.first_layer={a.first_layer!r}{critic} read the non-zero features a world "
+            f"emits (observation_index), and the {type(env.world).__name__} does not emit "
+            "them: use first_layer=dense"
+        )
+
+
+def discrete_critic(a, env, obs_dim: int, layer: str) -> TensorDictModule:
+    """The task critic of a discrete world's actor-critic agent: the MLP one reads the
+    features as the policy does, the paper's linear one as ``agent.sparse_critic`` says."""
+    if a.critic_hidden:
+        return _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
+    return _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+
+
 def _critic(a, env, obs_dim: int, norm: RunningNorm, sparse: bool) -> TensorDictModule:
     n_steps, n_tasks = critic_steps(a, env), len(env.task_names)
     if a.critic_hidden:  # beyond the paper: an MLP critic
@@ -74,12 +103,7 @@ def build_modular(cfg, env) -> Agent:
     """The modular agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
     a = cfg.agent
     obs_dim = env.observation_spec["observation"].shape[-1]
-    if reads_index(cfg, obs_dim) and "observation_index" not in env.observation_spec.keys():
-        raise ValueError(
-            f"agent.first_layer={a.first_layer!r} / agent.sparse_critic={a.sparse_critic!r} read "
-            f"the non-zero features a world emits (observation_index), and the "
-            f"{type(env.world).__name__} does not emit them: use first_layer=dense"
-        )
+    require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
         spec = env.full_action_spec["action"]
         low, high = float(spec.space.low.min()), float(spec.space.high.max())
@@ -98,8 +122,5 @@ def build_modular(cfg, env) -> Agent:
     policy = SketchPolicy(env.symbols, obs_dim, env.n_actions, hidden=a.hidden,
                           stop_bias=a.stop_bias, first_layer=layer)  # fmt: skip
     actor = make_actor(policy)
-    if a.critic_hidden:  # the MLP critic reads the features as the subpolicies do
-        critic = _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
-    else:
-        critic = _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    critic = discrete_critic(a, env, obs_dim, layer)
     return Agent(policy, actor, critic, _loss(SketchActorCriticLoss, actor, critic, cfg))

@@ -15,13 +15,9 @@ policy over options, for this run's tasks) learn.
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import torch
-
-from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents import Agent, read_source, register_agent
 from torchrl_sketch.agents.independent import independent_sketches
-from torchrl_sketch.agents.modular import first_layer_for
+from torchrl_sketch.agents.modular import first_layer_for, require_index
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.options import OptionCriticActor, OptionPolicy, OptionValues
 from torchrl_sketch.objectives.option_critic import OptionCriticLoss
@@ -39,17 +35,7 @@ def _source_state(cfg) -> dict | None:
     a = cfg.agent
     if not a.source:
         return None
-    path = Path(a.source)
-    if not path.is_file():
-        raise ValueError(f"agent.source={a.source!r}: no such checkpoint")
-    state = torch.load(path, weights_only=True)
-    if not isinstance(state, dict) or "policy" not in state:
-        raise ValueError(f"agent.source={a.source!r} is not a torchrl-sketch checkpoint")
-    if state.get("world") != cfg.env.name:
-        raise ValueError(
-            f"agent.source={a.source!r} was trained on the {state.get('world')!r} world, this "
-            f"run is on {cfg.env.name!r}"
-        )
+    state = read_source(cfg)
     if "intra.log_std" not in state["policy"] and "intra.b2" not in state["policy"]:
         raise ValueError(f"agent.source={a.source!r} is not an option-critic run")
     return state["policy"]
@@ -92,12 +78,7 @@ def build_option_critic(cfg, env) -> Agent:
         values = OptionValues(k, n_tasks, obs_dim, hidden=hidden[0], norm=norm)
     else:
         layer = first_layer_for(a.first_layer, obs_dim)
-        if layer == "sparse" and "observation_index" not in env.observation_spec.keys():
-            raise ValueError(
-                f"agent.first_layer={a.first_layer!r} reads the non-zero features a world "
-                f"emits, and the {type(env.world).__name__} does not emit them: use "
-                "first_layer=dense"
-            )
+        require_index(cfg, env, layer == "sparse")
         if not isinstance(a.hidden, int):
             raise ValueError(f"agent.hidden={a.hidden!r}: the discrete options take an int")
         policy = OptionPolicy(k, obs_dim, env.n_actions - 1, hidden=a.hidden,

@@ -12,7 +12,7 @@ from __future__ import annotations
 from tensordict.nn import TensorDictSequential
 
 from torchrl_sketch.agents import Agent, register_agent
-from torchrl_sketch.agents.modular import first_layer_for
+from torchrl_sketch.agents.modular import first_layer_for, require_index
 from torchrl_sketch.modules.qnet import make_egreedy, make_q_network
 from torchrl_sketch.objectives.q_automaton import QAutomatonLoss
 
@@ -33,11 +33,7 @@ def build_q_automaton(cfg, env) -> Agent:
     a = cfg.agent
     obs_dim = env.observation_spec["observation"].shape[-1]
     layer = first_layer_for(a.first_layer, obs_dim)
-    if layer == "sparse" and "observation_index" not in env.observation_spec.keys():
-        raise ValueError(
-            f"agent.first_layer={a.first_layer!r} reads the non-zero features a world emits, and "
-            f"the {type(env.world).__name__} does not emit them: use first_layer=dense"
-        )
+    require_index(cfg, env, layer == "sparse")
     q = make_q_network(len(env.symbols), int(env.max_sketch_len), obs_dim, env.n_actions,
                        hidden=a.hidden, first_layer=layer)  # fmt: skip
     explore = make_egreedy(env.n_actions, a.eps_init)

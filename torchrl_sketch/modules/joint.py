@@ -71,9 +71,9 @@ class SketchEncoding(nn.Module):
         value = torch.cat([real.float(), torch.ones_like(at, dtype=torch.float)[:, None]], 1)
         return index, value
 
-    def dense(self, sketch: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
-        """The encoding as float rows ``(N, dim)``."""
-        index, value = self.index(sketch, step)
+    def dense(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """The encoding of the ``n_inputs`` entries as float rows ``(N, dim)``."""
+        index, value = self.index(*inputs)
         return value.new_zeros(index.shape[0], self.dim).scatter_add_(1, index, value)
 
 
@@ -106,10 +106,6 @@ class SymbolEncoding(SketchEncoding):
         left = self.n_symbols + left.clamp(0, self.max_len - 1)
         index = torch.stack([symbol, left], 1)
         return index, torch.ones(index.shape, device=index.device)
-
-    def dense(self, *inputs: torch.Tensor) -> torch.Tensor:
-        index, value = self.index(*inputs)
-        return value.new_zeros(index.shape[0], self.dim).scatter_add_(1, index, value)
 
 
 class JointNet(nn.Module):
