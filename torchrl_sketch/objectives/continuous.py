@@ -39,6 +39,11 @@ class ContinuousSketchLoss(SketchActorCriticLoss):
     tensor_keys: _AcceptedKeys
 
     @property
+    def minibatch_keys(self) -> list[NestedKey]:
+        """Entries beyond the modules' inputs that each minibatch needs: the STOP flag."""
+        return [self.tensor_keys.stop]
+
+    @property
     def in_keys(self):
         if self._in_keys is None:
             keys = [*SketchActorCriticLoss.in_keys.fget(self), self.tensor_keys.stop]

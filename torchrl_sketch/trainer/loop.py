@@ -142,8 +142,8 @@ class Trainer:
         keys = self.loss.tensor_keys
         needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
                   keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
-        needed += [keys.stop] if hasattr(keys, "stop") else []  # the continuous STOP flag
-        needed += list(getattr(self.loss, "minibatch_keys", ()))  # e.g. the options run
+        # entries beyond the modules' inputs a loss reads (the continuous STOP flag, options)
+        needed += list(getattr(self.loss, "minibatch_keys", ()))
         # no "next": smaller minibatches
         flat = batch.select(*dict.fromkeys(needed), strict=False).reshape(-1)
         n = flat.numel()
