@@ -15,8 +15,9 @@ from omegaconf import DictConfig
 
 from torchrl_sketch.perf import tune_malloc
 from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer.config import config_dir
 
-CONF = str(Path(__file__).resolve().parents[1] / "conf")
+CONF = config_dir()
 
 
 def format_table(names: list[str], values: list[float]) -> str:
@@ -33,21 +34,15 @@ def main(cfg: DictConfig) -> float:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     trainer = Trainer(cfg, run_dir=run_dir, progress=True)
     summary = trainer.train()
-    per_task = trainer.evaluate()
-    final = {
-        "update": trainer.updates, "frames": trainer.frames, "episodes": trainer.episodes,
-        "minutes": trainer.elapsed / 60, "completion": float(per_task.mean()),
-        "per_task": dict(zip(trainer.env.task_names, per_task.tolist())),
-    }  # fmt: skip
-    trainer.history.append(final)
-    curve = trainer.plot()
-    print(format_table(trainer.env.task_names, per_task.tolist()))
+    final = trainer.finish()  # evaluated, plotted, logged, written to final.json
+    curve = run_dir / "learning_curve.png"
+    print(format_table(list(final["per_task"]), list(final["per_task"].values())))
     print(
         f"updates {summary['updates']}, episodes {summary['episodes']}, env steps "
         f"{summary['frames']}, {summary['minutes']:.1f} min, {summary['fps']:,.0f} env steps/s; "
-        f"outputs in {run_dir}" + (f" (learning curve: {curve.name})" if curve else "")
+        f"outputs in {run_dir}" + (f" (learning curve: {curve.name})" if curve.is_file() else "")
     )
-    return float(per_task.mean())
+    return final["completion"]
 
 
 if __name__ == "__main__":

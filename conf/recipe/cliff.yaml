@@ -38,3 +38,5 @@ eval:
   every: 50
   episodes_per_task: 16
   n_envs: 32
+
+recipe: cliff

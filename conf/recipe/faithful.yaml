@@ -1,2 +1,4 @@
 # @package _global_
 # The paper's recipe as published (no overrides).
+
+recipe: faithful

@@ -17,3 +17,5 @@ collector:
   max_minutes: 30           # `make train` is bounded; override with collector.max_minutes=null
 eval:
   every: 50
+
+recipe: fast

@@ -158,7 +158,7 @@ def read_source(cfg) -> dict:
     path = Path(source)
     if not path.is_file():
         raise ValueError(f"agent.source={source!r}: no such checkpoint")
-    state = torch.load(path, weights_only=True)
+    state = torch.load(path, weights_only=True, map_location="cpu")
     if not isinstance(state, dict) or "policy" not in state:
         raise ValueError(f"agent.source={source!r} is not a torchrl-sketch checkpoint")
     if state.get("world") != cfg.env.name:

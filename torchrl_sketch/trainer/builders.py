@@ -66,7 +66,7 @@ def make_world(
     """
     cfg = as_config(cfg)
     e = cfg.env
-    world = ENVS[e.name](batch_size=[batch], rules=e.rules, seed=seed,
+    world = ENVS[e.name](batch_size=[batch], rules=e.rules, seed=seed, device=cfg.device,
                          obs_dtype=getattr(torch, e.obs_dtype), **_world_options(e))  # fmt: skip
     if emit_index is None:
         obs_dim = world.observation_spec["observation"].shape[-1]

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from omegaconf import OmegaConf
 from torch import nn
 
 from torchrl_sketch.modules.critic import value_group
@@ -69,6 +70,8 @@ def trainer_state(trainer) -> dict[str, Any]:
         },  # fmt: skip
         "history": trainer.history,
         "warm_start": trainer.warm_start_info,
+        # the run's whole config, so a checkpoint evaluates without its run folder
+        "config": OmegaConf.to_container(trainer.cfg, resolve=True),
     }
 
 
@@ -107,7 +110,7 @@ def read_checkpoint(path: str | Path, mine: Mapping[str, Any], keys: tuple[str, 
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist{hint}")
     try:
-        state = torch.load(path, weights_only=True)
+        state = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:  # truncated or not a checkpoint at all
         raise CheckpointError(
             f"checkpoint {str(path)!r} cannot be read: it is damaged (truncated?) or not a "

@@ -45,6 +45,10 @@ __all__ = [
     "AGENT_CONFIGS",
     "make_config",
     "register_configs",
+    "RECIPE_WORLDS",
+    "check_recipe",
+    "check_device",
+    "config_dir",
 ]
 
 
@@ -274,13 +278,16 @@ class EvalConfig:
     n_envs: int = 1000
     target_completion: float | None = None  # stop once the mean completion reaches it
     mode: str = "sample"  # sample: draw the actions (the paper) | mean: each one's mode
+    # the final evaluation's time limit in minutes; None: 10% of collector.max_minutes (at
+    # least 1) for a time-bounded run, else none
+    final_minutes: float | None = None
 
 
 @dataclass
 class LoggerConfig:
     """Where the scalars go (TorchRL's loggers)."""
 
-    backend: str = "wandb"  # wandb | csv | none
+    backend: str = "wandb"  # wandb | tensorboard | csv | none
     mode: str = "offline"  # wandb: offline (``wandb sync`` uploads later) | online
     project: str = "torchrl-sketch"
     exp_name: str = "sketch"
@@ -311,6 +318,10 @@ class Config:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     seed: int = 0
     threads: int | None = None  # torch intra-op threads; None: torch's default
+    device: str = "cpu"  # worlds, agent and learner: cpu | cuda | cuda:N (any torch device)
+    # the recipe file that set this config (conf/recipe/); the trainer refuses a recipe made
+    # for another world. None: a config built in Python, unchecked
+    recipe: str | None = None
 
 
 def register_configs(cs: ConfigStore | None = None) -> ConfigStore:
@@ -362,6 +373,61 @@ def make_config(cfg: Mapping | DictConfig | None = None) -> DictConfig:
         raise ConfigError(f"bad config: {err}") from None
     OmegaConf.set_readonly(merged, True)
     return merged
+
+
+# the worlds each recipe of conf/recipe/ is made for
+RECIPE_WORLDS = {"fast": ("craft", "maze"), "faithful": ("craft", "maze"), "cliff": ("cliff",)}
+
+
+def check_recipe(cfg) -> None:
+    """Refuses a recipe made for another world (``env=cliff`` keeping the crafting recipe's
+    1024 worlds and its losses), naming the recipe to use."""
+    recipe, world = cfg.recipe, cfg.env.name
+    if recipe is None or world in RECIPE_WORLDS.get(recipe, (world,)):
+        return
+    fits = [r for r, worlds in RECIPE_WORLDS.items() if world in worlds]
+    raise ConfigError(
+        f"recipe={recipe} is made for the {' and '.join(RECIPE_WORLDS[recipe])} worlds, not "
+        f"env={world}: add recipe={fits[0] if fits else '<one for ' + world + '>'}"
+        + (f" (recipes for {world}: {fits})" if len(fits) > 1 else "")
+    )
+
+
+def check_device(name: str):
+    """The torch device ``name``, or a ``ConfigError`` naming it and what this machine has."""
+    import torch
+
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ConfigError(
+            f"device={name!r} is not a torch device ({err}); e.g. cpu, cuda:0"
+        ) from None
+    if device.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0 or (device.index is not None and device.index >= n):
+            raise ConfigError(
+                f"device={name!r}: this machine has {n} CUDA device(s)"
+                + ("" if n else " (torch.cuda.is_available() is False); use device=cpu")
+            )
+    elif device.type != "cpu" and not getattr(torch, device.type).is_available():
+        raise ConfigError(f"device={name!r}: no {device.type} device on this machine")
+    return device
+
+
+def config_dir() -> str:
+    """The folder of the Hydra configs: ``torchrl_sketch/conf`` in an installed package, the
+    repository's ``conf/`` in a checkout."""
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parents[1]
+    for path in (package / "conf", package.parent / "conf"):
+        if (path / "config.yaml").is_file():
+            return str(path)
+    raise FileNotFoundError(
+        f"no Hydra configs (config.yaml) in {str(package / 'conf')!r} or "
+        f"{str(package.parent / 'conf')!r}: reinstall torchrl-sketch"
+    )
 
 
 register_configs()  # the schemas are in Hydra's ConfigStore once this module is imported

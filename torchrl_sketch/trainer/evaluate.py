@@ -3,6 +3,9 @@ success per task, with sampled actions by default."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import torch
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -30,6 +33,9 @@ def evaluate(
     episodes_per_task: int,
     max_steps: int = 100_000,
     mode: str = "sample",
+    progress: Callable[[int], None] | None = None,
+    deadline: float | None = None,
+    counts: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Task completion of ``actor``: mean final 0/1 success per task.
 
@@ -43,18 +49,27 @@ def evaluate(
     short of ``episodes_per_task``) and the round ends when every row has finished it. Only
     that first episode of each row counts, so quick episodes (often the successes) are not
     over-represented, as they would be if episodes were counted as they finish.
+
+    ``progress`` is called with the number of episodes counted whenever some finish;
+    evaluation stops early at ``deadline`` (a ``time.monotonic()`` time) or after
+    ``max_steps`` steps. ``counts`` (a float tensor of one entry per task), if given, receives
+    the episodes counted per task, so a caller can tell a short evaluation from a full one.
     """
     n_tasks = len(env.task_names)
     wins = torch.zeros(n_tasks)
     count = torch.zeros(n_tasks)
     short = torch.ones(n_tasks)
     steps = 0
+
+    def more() -> bool:
+        return steps < max_steps and (deadline is None or time.monotonic() < deadline)
+
     with set_exploration_type(exploration_for(mode)):
-        while short.sum() > 0 and steps < max_steps:
+        while short.sum() > 0 and more():
             env.task_probs = short
             td = env.reset()
             pending = torch.ones(env.batch_size[0], dtype=torch.bool, device=env.device)
-            while pending.any() and steps < max_steps:
+            while pending.any() and more():
                 td = actor(td)
                 data, td = env.step_and_maybe_reset(td)
                 steps += 1
@@ -66,5 +81,9 @@ def evaluate(
                     won = data["next", "reward"] if won is None else won
                     wins.index_add_(0, task, won.reshape(-1)[done].float().cpu())
                     pending &= ~done
+                    if progress is not None:
+                        progress(int(count.clamp(max=episodes_per_task).sum()))
             short = (count < episodes_per_task).float()
+    if counts is not None:
+        counts.copy_(count)
     return wins / count.clamp_min(1)

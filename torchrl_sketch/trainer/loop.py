@@ -8,6 +8,7 @@ evaluate, log and checkpoint.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -28,8 +29,17 @@ from torchrl_sketch.trainer.builders import (
     make_optimizer,
     make_sketch_env,
 )
+from torchrl_sketch.trainer.config import check_device, check_recipe
 from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
-from torchrl_sketch.trainer.logging import log_scalars, make_logger, plot_learning_curve
+from torchrl_sketch.trainer.logging import (
+    close_logger,
+    log_config,
+    log_scalars,
+    log_table,
+    make_logger,
+    plot_learning_curve,
+    sketch_lengths,
+)
 
 __all__ = ["Trainer", "TrainingDiverged"]
 
@@ -54,6 +64,8 @@ class Trainer:
         self, cfg: Mapping, run_dir: str | Path | None = None, progress: bool = False
     ) -> None:
         self.cfg = cfg = as_config(cfg)
+        check_recipe(cfg)
+        self.device = check_device(cfg.device)
         self.seed = cfg.seed
         torch.manual_seed(self.seed)
         if cfg.threads is not None:  # 1 is the robust choice on a machine shared with others
@@ -74,6 +86,9 @@ class Trainer:
         self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
         self.holdout = holdout_tasks(cfg.env, self.env.world.rules.sketches)  # never trained on
         agent = build_agent(cfg, self.env)
+        for module in (agent.policy, agent.critic, agent.loss, agent.actor, agent.eval_actor):
+            if module is not None:  # built on the CPU; the learner runs on the env's device
+                module.to(self.device)
         self.policy, self.actor, self.critic, self.loss = (
             agent.policy, agent.actor, agent.critic, agent.loss,
         )  # fmt: skip
@@ -93,6 +108,7 @@ class Trainer:
         self.last_good: Path | None = None
         self._saved_at = -1  # the update of the last checkpoint this run wrote
         self.logger = make_logger(cfg.logger, self.run_dir)
+        log_config(self.logger, cfg)
         self.collector = make_collector(self.env, self.actor, self.frames_per_batch)
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
@@ -176,13 +192,73 @@ class Trainer:
             or (c.max_minutes is not None and self.elapsed >= 60 * c.max_minutes)
         )
 
-    def evaluate(self) -> torch.Tensor:
-        """Per-task completion now, on fresh worlds, without touching the training RNG streams."""
+    def evaluate(self, **kwargs) -> torch.Tensor:
+        """Per-task completion now, on fresh worlds, without touching the training RNG streams;
+        ``kwargs`` go to :func:`~torchrl_sketch.trainer.evaluate.evaluate` (``progress``,
+        ``deadline``, ``counts``)."""
         e = self.cfg.eval
         with torch.random.fork_rng():
             torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
             env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1))
-            return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode)
+            return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode, **kwargs)
+
+    def final_minutes(self) -> float | None:
+        """The final evaluation's time limit: ``eval.final_minutes``, else 10% of a
+        time-bounded run's budget (at least a minute), else none."""
+        if self.cfg.eval.final_minutes is not None:
+            return self.cfg.eval.final_minutes
+        budget = self.cfg.collector.max_minutes
+        return None if budget is None else max(1.0, 0.1 * budget)
+
+    def finish(self) -> dict[str, Any]:
+        """The final evaluation (its own progress bar, within :meth:`final_minutes`): appended
+        to the history as the row ``final``, plotted, logged, written to the run folder as
+        ``final.json``; then the logger is closed. Returns the row."""
+        from tqdm.auto import tqdm
+
+        n_tasks, per = len(self.env.task_names), self.cfg.eval.episodes_per_task
+        limit = self.final_minutes()
+        deadline = None if limit is None else time.monotonic() + 60 * limit
+        counts = torch.zeros(n_tasks)
+        with tqdm(total=n_tasks * per, disable=not self.progress, unit="ep",
+                  desc="final evaluation", dynamic_ncols=True) as bar:  # fmt: skip
+            per_task = self.evaluate(progress=lambda n: bar.update(n - bar.n), deadline=deadline,
+                                     counts=counts)  # fmt: skip
+        names = list(self.env.task_names)
+        row = {
+            "final": True, "update": self.updates, "frames": self.frames,
+            "episodes": self.episodes, "minutes": self.elapsed / 60,
+            "completion": float(per_task.mean()),
+            "per_task": dict(zip(names, per_task.tolist())),
+            "eval_episodes": dict(zip(names, counts.int().tolist())),
+            "complete": bool((counts >= per).all()),
+        }  # fmt: skip
+        if not row["complete"]:
+            short = {n: c for n, c in row["eval_episodes"].items() if c < per}
+            print(f"final evaluation stopped at its {limit:g}-minute limit (eval.final_minutes) "
+                  f"short of {per} episodes per task: {short}")  # fmt: skip
+        self.history.append(row)
+        self.plot()
+        log_scalars(self.logger, {"final/completion": row["completion"],
+                                  **{f"final/{k}": v for k, v in row["per_task"].items()}},
+                    self.frames)  # fmt: skip
+        log_table(self.logger, "final/per_task", row["per_task"], row["eval_episodes"])
+        if self.run_dir is not None:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            (self.run_dir / "final.json").write_text(json.dumps(row, indent=1))
+        close_logger(self.logger)
+        self.logger = None
+        return row
+
+    def _progress(self) -> float | None:
+        """The fraction of the run done: the largest over its bounds (None: unbounded)."""
+        c = self.cfg.collector
+        bounds = [(self.updates, c.max_updates), (self.frames, c.max_frames),
+                  (self.episodes, c.max_episodes), (self.elapsed / 60, c.max_minutes)]  # fmt: skip
+        done = [cur / lim for cur, lim in bounds if lim is not None and lim > 0]
+        if any(lim is not None and lim <= 0 for _, lim in bounds):
+            return 1.0
+        return min(1.0, max(done)) if done else None
 
     def _evaluate_and_log(self, row: dict[str, Any]) -> float:
         per_task = self.evaluate()
@@ -200,8 +276,16 @@ class Trainer:
         from tqdm.auto import tqdm
 
         c = self.cfg
-        bar = tqdm(total=c.collector.max_updates, initial=self.updates,
-                   disable=not self.progress, unit="upd", dynamic_ncols=True)  # fmt: skip
+        if self.progress and self.run_dir is not None:
+            tqdm.write(f"run folder: {self.run_dir}")
+        # the bar counts thousandths of the binding bound (updates, env steps, episodes or
+        # minutes), so its total and ETA hold for every kind of bound
+        bounded = self._progress() is not None
+        bar = tqdm(total=1000 if bounded else None, disable=not self.progress,
+                   initial=int(1000 * self._progress()) if bounded else self.updates,
+                   dynamic_ncols=True, unit="upd" if not bounded else "‰",
+                   bar_format=None if not bounded else
+                   "{l_bar}{bar}| [{elapsed}<{remaining}{postfix}]")  # fmt: skip
         completion = float("nan")
         start = time.perf_counter() - self.elapsed
         iterator = iter(self.collector)
@@ -222,8 +306,8 @@ class Trainer:
                                       **self.curriculum.log_dict(),
                                       "train/episodes": self.episodes, "train/fps": fps},
                         self.frames)  # fmt: skip
-            bar.update(1)
-            bar.set_postfix(eps=self.episodes, l_max=self.curriculum.l_max,
+            bar.update(int(1000 * self._progress()) - bar.n if bounded else 1)
+            bar.set_postfix(upd=self.updates, eps=self.episodes, l_max=self.curriculum.l_max,
                             completion=f"{completion:.2f}", fps=f"{fps:,.0f}")  # fmt: skip
             every = c.checkpoint.every
             if every and self.run_dir is not None and self.updates % every == 0:
@@ -261,8 +345,9 @@ class Trainer:
             return None
         title = f"{self.cfg.agent.name} agent, {self.cfg.env.name} world"
         return plot_learning_curve(
-            self.history, self.env.task_names, self.run_dir / "learning_curve.png", title
-        )
+            self.history, self.env.task_names, self.run_dir / "learning_curve.png", title,
+            lengths=sketch_lengths(self.env),
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
