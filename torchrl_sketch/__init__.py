@@ -9,10 +9,14 @@ Layers, each a sub-package:
 - :mod:`torchrl_sketch.curriculum`: Algorithm 2;
 - :mod:`torchrl_sketch.agents`: agents by name;
 - :mod:`torchrl_sketch.trainer`: configuration, builders, the training loop, evaluation,
-  checkpoints, logging; :mod:`torchrl_sketch.train` is the Hydra CLI.
+  checkpoints, logging; :mod:`torchrl_sketch.train` is the Hydra CLI,
+  :mod:`torchrl_sketch.evaluate` evaluates and records a checkpoint;
+- :mod:`torchrl_sketch.gymnasium_env`: the worlds behind the sketch layer as Gymnasium envs
+  (``gymnasium.make("torchrl_sketch/Craft-v0")``) and a batched ``VectorEnv``.
 """
 
 from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld, load_craft_rules
+from torchrl_sketch.gymnasium_env import SketchGymEnv, SketchVectorEnv, register_envs
 from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
 
 __all__ = [
@@ -21,7 +25,11 @@ __all__ = [
     "CraftEnv",
     "MazeEnv",
     "SketchEnv",
+    "SketchGymEnv",
+    "SketchVectorEnv",
     "TaskWorld",
     "load_craft_rules",
 ]
 __version__ = "0.1.0"
+
+register_envs()  # gymnasium.make / make_vec("torchrl_sketch/Craft-v0"), Maze-v0, Cliff-v0
