@@ -11,10 +11,16 @@ __all__ = [
     "AGENT_COLOR",
     "AGENT_GLYPHS",
     "BACKGROUND_COLOR",
+    "DONE_COLOR",
+    "HIGHLIGHT_COLOR",
     "KIND_COLORS",
     "MARK_COLOR",
+    "MARGIN_COLOR",
+    "PANEL_COLOR",
+    "RULE_COLOR",
     "STRIP_COLOR",
     "TEXT_COLOR",
+    "contrast_text",
     "palette",
     "rgb_to_ansi256",
 ]
@@ -59,8 +65,18 @@ AGENT_COLOR: tuple[int, int, int] = (25, 25, 25)
 MARK_COLOR: tuple[int, int, int] = (255, 0, 255)
 #: Background colour of the inventory strip.
 STRIP_COLOR: tuple[int, int, int] = (250, 250, 247)
-#: Colour of the inventory digits.
+#: Colour of the inventory digits and of the frames' text.
 TEXT_COLOR: tuple[int, int, int] = (20, 20, 20)
+#: Background of an annotated frame's text panel and legend.
+PANEL_COLOR: tuple[int, int, int] = (255, 255, 255)
+#: Bar behind the current subtask of the sketch.
+HIGHLIGHT_COLOR: tuple[int, int, int] = (255, 214, 80)
+#: Text of headings and of the subtasks already done.
+DONE_COLOR: tuple[int, int, int] = (120, 120, 128)
+#: Thin lines between a frame's sections.
+RULE_COLOR: tuple[int, int, int] = (215, 215, 220)
+#: Frame area around a board that is smaller than its box.
+MARGIN_COLOR: tuple[int, int, int] = (255, 255, 255)
 
 #: Text glyph of the agent for each facing direction (down, up, left, right).
 AGENT_GLYPHS: str = "v^<>"
@@ -103,6 +119,19 @@ def palette(n_kinds: int) -> torch.Tensor:
         r, g, b = colorsys.hsv_to_rgb(hue, sat, val)
         extra.append((round(r * 255), round(g * 255), round(b * 255)))
     return torch.cat([KIND_COLORS, torch.tensor(extra, dtype=torch.uint8)])
+
+
+def contrast_text(rgb: torch.Tensor) -> torch.Tensor:
+    """Black or white, whichever reads better on each colour of ``rgb`` (uint8 ``(..., 3)``).
+
+    Examples:
+        >>> contrast_text(torch.tensor([[255, 255, 0], [0, 0, 128]], dtype=torch.uint8)).tolist()
+        [[20, 20, 20], [255, 255, 255]]
+    """
+    luma = rgb.float() @ torch.tensor([0.299, 0.587, 0.114], device=rgb.device)
+    dark = torch.tensor(TEXT_COLOR, dtype=torch.uint8, device=rgb.device)
+    light = torch.full((3,), 255, dtype=torch.uint8, device=rgb.device)
+    return torch.where((luma > 150)[..., None], dark, light)
 
 
 def rgb_to_ansi256(rgb: Sequence[int] | torch.Tensor) -> int:

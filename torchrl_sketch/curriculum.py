@@ -8,6 +8,12 @@ collected batches (:meth:`CurriculumSampler.update`).
 
 Ablations (paper §4.4): ``length_bound=False`` activates every task from the start;
 ``weighting=False`` samples active tasks uniformly.
+
+With ``period=N`` the sampler follows the authors' released code instead of a running window:
+the distribution and ``l_max`` stay fixed for ``N`` updates (:meth:`CurriculumSampler.step`
+counts them; 500 in their code), then ``r_hat`` becomes each task's success rate over the
+episodes of that period, the distribution is recomputed from it, and ``l_max`` grows when every
+active task's rate exceeds ``r_good`` (strictly, as there).
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ class CurriculumSampler:
         weighting: sample ``~ 1 - r_hat + floor`` (``False``: uniform over active tasks).
         floor: the share kept by solved tasks (0.01).
         task_names: names for logging.
+        period: updates between recomputations, over the episodes of the period (the
+            authors' code); ``None``: recomputed from the running window after every batch.
 
     Examples:
         >>> cur = CurriculumSampler([2, 2, 3], window=4, min_episodes=2)
@@ -49,6 +57,7 @@ class CurriculumSampler:
         weighting: bool = True,
         floor: float = 0.01,
         task_names: Sequence[str] | None = None,
+        period: int | None = None,
     ) -> None:
         lengths = torch.as_tensor(list(sketch_lengths), dtype=torch.long)
         if lengths.numel() == 0 or (lengths < 1).any():
@@ -73,11 +82,22 @@ class CurriculumSampler:
         self.count = torch.zeros(self.n_tasks, dtype=torch.long)  # episodes seen in total
         self.l_max = int(lengths.min()) if self.length_bound else int(lengths.max())
         self.episodes = 0
+        if period is not None and period < 1:
+            raise ValueError(f"period={period}: expected a positive number of updates or None")
+        self.period = None if period is None else int(period)
+        # period mode: this period's reward sums and counts, the last period's rates, updates
+        self.period_sum = torch.zeros(self.n_tasks)
+        self.period_count = torch.zeros(self.n_tasks, dtype=torch.long)
+        self.period_rate = torch.zeros(self.n_tasks)
+        self.updates = 0
 
     # ------------------------------------------------------------------ state
     @property
     def r_hat(self) -> torch.Tensor:
-        """Mean reward over each task's last ``window`` episodes (0 before any)."""
+        """Mean reward over each task's last ``window`` episodes (0 before any); with a
+        ``period``, the success rate over the last complete period's episodes."""
+        if self.period is not None:
+            return self.period_rate.clone()
         n = self.count.clamp(max=self.window)
         total = self.history.sum(1)
         return torch.where(n > 0, total / n.clamp_min(1), torch.zeros(()))
@@ -103,8 +123,28 @@ class CurriculumSampler:
                 raise ValueError(f"task {t} outside 0..{self.n_tasks - 1}")
             self.history[t, self.count[t] % self.window] = float(r)
             self.count[t] += 1
+            self.period_sum[t] += float(r)
+            self.period_count[t] += 1
         self.episodes += task.numel()
-        self._maybe_advance()
+        if self.period is None:
+            self._maybe_advance()
+
+    def step(self) -> None:
+        """Counts one update; with a ``period``, every ``period``-th one recomputes ``r_hat``
+        from the period's episodes and may raise ``l_max`` (a no-op without a period)."""
+        self.updates += 1
+        if self.period is None or self.updates % self.period:
+            return
+        seen = self.period_count > 0
+        rate = self.period_sum / self.period_count.clamp_min(1)
+        self.period_rate = torch.where(seen, rate, torch.zeros(()))
+        act = self.active
+        longer = self.length_bound and self.l_max < int(self.lengths.max())
+        if longer and seen[act].all() and self.period_rate[act].min() > self.r_good:
+            self.l_max = int(self.lengths[self.lengths > self.l_max].min())
+            self.period_rate.zero_()  # newly active tasks start at 0, as in the authors' code
+        self.period_sum.zero_()
+        self.period_count.zero_()
 
     def _maybe_advance(self) -> None:
         while self.length_bound and self.l_max < int(self.lengths.max()):
@@ -147,6 +187,10 @@ class CurriculumSampler:
             "l_max": self.l_max,
             "episodes": self.episodes,
             "lengths": self.lengths.clone(),
+            "period_sum": self.period_sum.clone(),
+            "period_count": self.period_count.clone(),
+            "period_rate": self.period_rate.clone(),
+            "updates": self.updates,
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -161,3 +205,8 @@ class CurriculumSampler:
         self.history.copy_(state["history"])
         self.count.copy_(state["count"])
         self.l_max, self.episodes = int(state["l_max"]), int(state["episodes"])
+        if "period_sum" in state:  # checkpoints written before the period mode lack them
+            self.period_sum.copy_(state["period_sum"])
+            self.period_count.copy_(state["period_count"])
+            self.period_rate.copy_(state["period_rate"])
+            self.updates = int(state["updates"])

@@ -164,8 +164,8 @@ def evaluate_checkpoint(opts: EvaluateConfig, progress: bool = True) -> dict[str
 def record_rollouts(
     trainer, cfg, tasks: list[str], out: Path, fmt: str, fps: float, max_frames: int, seed: int
 ) -> list[Path]:
-    """One rollout per task of ``tasks`` on a fresh world, rendered frame by frame to
-    ``out/<task>.<fmt>``."""
+    """One rollout per task of ``tasks`` on a fresh world, its annotated frames (board, task,
+    sketch with the current subtask, inventory, legend) written to ``out/<task>.<fmt>``."""
     from torchrl.envs.utils import set_exploration_type, step_mdp
 
     from torchrl_sketch.envs.render import write_frames
@@ -185,10 +185,10 @@ def record_rollouts(
         frames = []
         with torch.no_grad(), set_exploration_type(exploration_for(cfg.eval.mode)):
             td = env.reset()
-            frames.append(torch.as_tensor(env.render()))
+            frames.append(torch.as_tensor(env.render("frame")))
             for _ in range(max_frames - 1):
                 td = env.step(trainer.eval_actor(td))
-                frames.append(torch.as_tensor(env.render()))
+                frames.append(torch.as_tensor(env.render("frame")))
                 if bool(td["next", "done"].any()):
                     break
                 td = step_mdp(td)

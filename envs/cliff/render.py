@@ -1,4 +1,5 @@
-"""Drawing of the cliff world: offscreen MuJoCo frames of a row's path and ant."""
+"""Drawing of the cliff world: offscreen MuJoCo frames of a row's path and ant, and annotated
+frames (the task, the sketch and the current subtask beside the view)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,13 @@ import os
 import mujoco
 import torch
 
+from ..render import ICON_PX, annotate_frames, kind_icons, sketch_view
 from .physics import FULL, GOAL_RGBA, START_RGBA, TILE_RGBA
 
-__all__ = ["render_rgb", "get_renderer"]
+__all__ = ["render_rgb", "render_frames", "get_renderer"]
+
+_LIT = 1.47  # the tiles' colours in the view are their rgba times this (the scene's lighting)
+_SKY = (20, 28, 40)  # the view's background, behind the ant's legend mark
 
 
 def get_renderer(env, width: int, height: int):
@@ -44,8 +49,9 @@ def render_rgb(env, index: int = 0, width: int = 480, height: int = 480) -> torc
 
     Needs an offscreen GL backend (``MUJOCO_GL=egl`` or ``osmesa``). Without one, this
     raises the error below; the physics needs no GL. (A ``MUJOCO_GL`` naming a backend whose
-    library is missing, e.g. ``osmesa`` without libOSMesa, makes ``import mujoco`` itself
-    fail, and with it ``torchrl.envs``, before this module loads.)
+    library is missing, e.g. ``osmesa`` without libOSMesa, would make ``import mujoco`` itself
+    fail inside PyOpenGL; :func:`torchrl_sketch.envs.gl.check_gl_backend` reports it with the
+    fix when the package is imported, before TorchRL is.)
 
     Raises:
         RuntimeError: no GL backend, with what to set.
@@ -67,3 +73,22 @@ def render_rgb(env, index: int = 0, width: int = 480, height: int = 480) -> torc
     cam.azimuth, cam.elevation = 90.0, -60.0
     renderer.update_scene(d, camera=cam)
     return torch.from_numpy(renderer.render().copy())
+
+
+def render_frames(env, width: int = 480, height: int = 480) -> torch.Tensor:
+    """Annotated uint8 frames ``(n, H, W, 3)`` of every row: the view of :func:`render_rgb`, and
+    beside it the task, the sketch (one direction per path segment) with the current subtask
+    highlighted, and a legend of the tiles. ``env`` is a :class:`CliffEnv` or a sketch layer
+    over one (which knows the sketch pointer). Needs an offscreen GL backend, as
+    :func:`render_rgb` does; the rows are rendered one after the other.
+    """
+    world, tasks, sketches, steps, length = sketch_view(env)
+    view = torch.stack([render_rgb(world, i, width, height) for i in range(world.num_envs)])
+    lit = (torch.tensor([START_RGBA[:3], TILE_RGBA[:3], GOAL_RGBA[:3]]) * 255 * _LIT).clamp(max=255)
+    colors = torch.cat([lit.round(), torch.tensor([_SKY])]).to(torch.uint8)
+    tiles = kind_icons(colors, ICON_PX, ["block"] * 3 + ["full"], ["", "", "", "×"])
+    legend = [("start tile", tiles[0]), ("path tile", tiles[1]), ("goal tile", tiles[2]),
+              ("the ant (agent)", tiles[3])]  # fmt: skip
+    status = [f"step {int(s)}" for s in env.steps.cpu()]
+    return annotate_frames(view, tasks, sketches, steps, legend=legend, status=status,
+                           max_sketch_len=length)  # fmt: skip

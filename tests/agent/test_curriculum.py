@@ -54,3 +54,32 @@ def test_curriculum_reads_episodes_from_collected_batches():
     )
     assert cur.update(batch) == 2
     assert cur.r_hat.tolist() == [1.0, 0.0]
+
+
+def test_period_mode_recomputes_every_period_from_its_episodes():
+    # the authors' code: fixed for `period` updates, then rates over the period's episodes
+    cur = CurriculumSampler([1, 1, 2], period=3, r_good=0.8)
+    assert cur.probs().tolist() == [0.5, 0.5, 0.0]
+    cur.record(torch.tensor([0, 0, 1, 1]), torch.tensor([1.0, 1.0, 0.0, 1.0]))
+    cur.step()
+    cur.step()
+    assert cur.probs().tolist() == [0.5, 0.5, 0.0] and cur.l_max == 1  # not yet recomputed
+    cur.step()
+    assert cur.r_hat.tolist() == [1.0, 0.5, 0.0]
+    w = torch.tensor([0.01, 0.51])
+    assert torch.allclose(cur.probs()[:2], w / w.sum()) and cur.l_max == 1
+    # a rate of exactly r_good does not advance (strictly above, as in the authors' code)
+    cur.record(torch.tensor([0] * 5 + [1] * 5), torch.tensor([1.0] * 5 + [1.0] * 4 + [0.0]))
+    for _ in range(3):
+        cur.step()
+    assert cur.r_hat.tolist()[:2] == pytest.approx([1.0, 0.8]) and cur.l_max == 1
+    cur.record(torch.tensor([0, 1]), torch.tensor([1.0, 1.0]))  # only this period counts
+    for _ in range(3):
+        cur.step()
+    assert cur.l_max == 2 and torch.allclose(cur.probs(), torch.full((3,), 1 / 3))
+    state = cur.state_dict()
+    again = CurriculumSampler([1, 1, 2], period=3)
+    again.load_state_dict(state)
+    assert again.updates == 9 and torch.equal(again.probs(), cur.probs())
+    with pytest.raises(ValueError, match="period=0"):
+        CurriculumSampler([1, 2], period=0)

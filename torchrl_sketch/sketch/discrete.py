@@ -307,7 +307,15 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
 
     # ------------------------------------------------------------------ conveniences
     def render(self, mode: str = "rgb_array", index: int = 0):
-        """Renders row ``index`` of the world (see the world's ``render``)."""
+        """Renders row ``index``: ``mode="frame"`` the annotated frame (board, task, the
+        sketch with the current subtask highlighted, inventory, legend: the world's
+        ``render_frames``), other modes the world's own ``render``."""
+        if mode == "frame":
+            import importlib
+
+            package = type(self.world).__module__.rsplit(".", 1)[0]
+            frames = importlib.import_module(f"{package}.render").render_frames(self)
+            return frames[index]
         return self.world.render(mode, index)
 
     def describe(self, index: int = 0) -> str:

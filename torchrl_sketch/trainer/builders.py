@@ -199,6 +199,7 @@ def make_curriculum(curriculum_cfg, env: SketchEnv) -> CurriculumSampler:
     return CurriculumSampler(
         lengths, r_good=c.r_good, window=c.window, min_episodes=c.min_episodes,
         length_bound=c.length_bound, weighting=c.weighting, task_names=env.task_names,
+        period=c.period,
     )  # fmt: skip
 
 

@@ -256,6 +256,9 @@ class CurriculumConfig:
     r_good: float = 0.8
     window: int = 200  # recent episodes per task behind r_hat
     min_episodes: int = 50  # episodes an active task needs before l_max can grow
+    # updates between recomputations over the period's episodes (the authors' code: 500);
+    # None: from the running window after every batch
+    period: int | None = None
 
 
 @dataclass

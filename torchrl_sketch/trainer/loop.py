@@ -202,6 +202,13 @@ class Trainer:
             env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1))
             return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode, **kwargs)
 
+    def training_success(self) -> dict[str, Any]:
+        """Completion the authors' way: the success rate of the training episodes per task
+        over the curriculum's window (or its last period), beside ours on fresh worlds."""
+        rate = self.curriculum.r_hat
+        return {"train_completion": float(rate.mean()),
+                "train_per_task": dict(zip(self.env.task_names, rate.tolist()))}  # fmt: skip
+
     def final_minutes(self) -> float | None:
         """The final evaluation's time limit: ``eval.final_minutes``, else 10% of a
         time-bounded run's budget (at least a minute), else none."""
@@ -232,6 +239,7 @@ class Trainer:
             "per_task": dict(zip(names, per_task.tolist())),
             "eval_episodes": dict(zip(names, counts.int().tolist())),
             "complete": bool((counts >= per).all()),
+            **self.training_success(),
         }  # fmt: skip
         if not row["complete"]:
             short = {n: c for n, c in row["eval_episodes"].items() if c < per}
@@ -264,7 +272,9 @@ class Trainer:
         per_task = self.evaluate()
         row["completion"] = completion = float(per_task.mean())
         row["per_task"] = dict(zip(self.env.task_names, per_task.tolist()))
+        row.update(self.training_success())
         log_scalars(self.logger, {"eval/completion": completion,
+                                  "eval/train_completion": row["train_completion"],
                                   **{f"eval/{k}": v for k, v in row["per_task"].items()}},
                     self.frames)  # fmt: skip
         self.history.append(row)
@@ -293,9 +303,10 @@ class Trainer:
             batch = next(iterator)
             self.frames += batch.numel()
             self.episodes += self.curriculum.update(batch)
-            self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
             stats = self._update(batch)
             self.updates += 1
+            self.curriculum.step()  # the authors' period mode recomputes every N updates
+            self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
             self.elapsed = time.perf_counter() - start
             fps = self.frames / max(self.elapsed, 1e-9)
             row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
