@@ -196,3 +196,15 @@ def test_evaluate_runs_new_tasks_zero_shot_and_refuses_bad_input(finished, tmp_p
 
     (old / ".hydra" / "config.yaml").write_text(yaml.safe_dump(small_cfg()))
     assert cli.load_run(old / "checkpoint.pt").updates == 3
+
+
+def test_progress_bar_shows_the_run_folder_a_total_and_the_final_evaluation(tmp_path, capsys):
+    t = Trainer(small_cfg(collector={"max_updates": None, "max_frames": 160}, eval={"every": 0}),
+                run_dir=tmp_path, progress=True)  # fmt: skip
+    t.train()
+    t.finish()
+    captured = capsys.readouterr()
+    shown = captured.out + captured.err
+    assert f"run folder: {tmp_path}" in shown
+    assert "100%|" in shown and "<00:00" in shown  # the fraction of the bound, with an ETA
+    assert "final evaluation" in shown and f"/{2 * len(t.env.task_names)}" in shown
