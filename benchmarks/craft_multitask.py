@@ -6,7 +6,7 @@ task on at least 500 fresh episodes and prints the per-task table, the episodes 
 wall-clock and the end-to-end env steps per second.
 
 Usage:
-    python benchmarks/craft_multitask.py [--recipe faithful|fast]
+    python benchmarks/craft_multitask.py [--recipe faithful|slices|fast]
         [--agent modular|independent|joint|option_critic|q_automaton]
         [--minutes 30] [--frames N] [--target 0.89] [--results DIR] [overrides ...]
 

@@ -12,7 +12,7 @@ prints the table with mean and spread over seeds.
 
 Usage:
     python benchmarks/generalization.py [--agents modular,joint,independent,option_critic] [--seeds 0,1,2]
-        [--budget smoke|full] [--checkpoint PATH] [--table-only] [overrides ...]
+        [--budget smoke|full] [--checkpoint PATH] [--table-only] [--readme] [overrides ...]
 
 The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
 """
@@ -45,6 +45,14 @@ BUDGETS = {
 # values over the option-critic run's frozen options; Independent learns from scratch
 ADAPTS = {"modular": "adapt", "option_critic": "option_critic", "independent": "independent"}
 AGENT_OVERRIDES = {"option_critic": ["curriculum=no_length"]}  # the paper's curriculum for it
+# Table 1 of the paper: multitask, 0-shot, adaptation (None: the paper's "—")
+PAPER = {
+    "modular": (0.89, 0.77, 0.76),
+    "joint": (0.49, 0.01, None),
+    "independent": (0.44, None, 0.01),
+    "option_critic": (0.47, None, 0.42),
+}
+MARKS = ("<!-- table1 -->", "<!-- /table1 -->")
 NO_CELL = {
     "zero-shot": {
         "independent": "a policy per task: none for a task it never saw",
@@ -127,6 +135,49 @@ def _cell(rows: list[dict], key: str) -> str:
     return f"{statistics.mean(values):.2f} ± {statistics.stdev(values):.2f}"
 
 
+def _paper(agent: str, i: int) -> str:
+    value = PAPER.get(agent, (None, None, None))[i]
+    return "—" if value is None else f"{value:.2f}"
+
+
+def markdown_table(table: dict[str, list[dict]]) -> list[str]:
+    """Table 1 as Markdown lines: mean ± sd over the seeds, the paper's value beside each
+    cell, the env steps and minutes per seed, then why a cell is "—"."""
+    lines = ["| agent | multitask | 0-shot | adaptation | seeds | env steps (train / adapt) | "
+             "minutes per seed (train / adapt) |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for agent, rows in table.items():
+        steps = f"{rows[0]['train']['frames']:,} / " + (
+            f"{rows[0]['adapt']['frames']:,}" if "adapt" in rows[0] else "—"
+        )
+        train_min = statistics.mean(r["train"]["minutes"] for r in rows)
+        adapt_min = [r["adapt"]["minutes"] for r in rows if "adapt" in r]
+        minutes = f"{train_min:.0f} / " + (
+            f"{statistics.mean(adapt_min):.0f}" if adapt_min else "—"
+        )
+        cells = [f"{_cell(rows, k)} ({_paper(agent, i)})"
+                 for i, k in enumerate(("multitask", "zero-shot", "adaptation"))]  # fmt: skip
+        lines.append(f"| {agent} | {' | '.join(cells)} | {len(rows)} | {steps} | {minutes} |")
+    notes = []
+    for agent, rows in table.items():
+        for key in ("zero-shot", "adaptation"):
+            why = rows[0].get(f"{key}_why")
+            if why:
+                notes.append(f"{agent} {key}: — ({why})")
+    return lines + ([""] + notes if notes else [])
+
+
+def write_readme(lines: list[str], readme: Path) -> None:
+    """Replaces the README's block between the ``MARKS`` with ``lines``."""
+    start, end = MARKS
+    text = readme.read_text()
+    if start not in text or end not in text:
+        raise SystemExit(f"{readme} has no {start} ... {end} block")
+    head, rest = text.split(start, 1)
+    tail = rest.split(end, 1)[1]
+    caption = "In brackets: the paper's Table 1."
+    readme.write_text(head + start + "\n" + "\n".join(lines) + "\n\n" + caption + "\n" + end + tail)
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--agents", default="modular,joint,independent,option_critic")
@@ -138,6 +189,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", default="outputs/generalization")
     p.add_argument("--results", default=str(ROOT / "results" / "generalization"))
     p.add_argument("--table-only", action="store_true", help="the table of the result files there")
+    p.add_argument("--readme", action="store_true", help="also write the table into the README")
+    p.add_argument("--readme-file", default=str(ROOT / "README.md"))
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     tune_malloc()
@@ -156,19 +209,11 @@ def main(argv: list[str] | None = None) -> dict:
             row["budget"] = args.budget
             f.write_text(json.dumps(row, indent=1))
             table.setdefault(agent, []).append(row)
-    print("| agent | multitask | 0-shot | adaptation | seeds | env steps (train / adapt) |")
-    print("|---|---|---|---|---|---|")
-    for agent, rows in table.items():
-        steps = f"{rows[0]['train']['frames']:,} / " + (
-            f"{rows[0]['adapt']['frames']:,}" if "adapt" in rows[0] else "—"
-        )
-        print(f"| {agent} | {_cell(rows, 'multitask')} | {_cell(rows, 'zero-shot')} | "
-              f"{_cell(rows, 'adaptation')} | {len(rows)} | {steps} |")  # fmt: skip
-    for agent, rows in table.items():
-        for key in ("zero-shot", "adaptation"):
-            why = rows[0].get(f"{key}_why")
-            if why:
-                print(f"{agent} {key}: — ({why})")
+    lines = markdown_table(table)
+    print("\n".join(lines))
+    if args.readme:
+        write_readme(lines, Path(args.readme_file))
+        print(f"wrote Table 1 into {args.readme_file}")
     m = table.get("modular")
     if m:
         print(f"generalization: modular multitask {_cell(m, 'multitask')} zero-shot "

@@ -5,7 +5,7 @@ task on at least 500 fresh episodes and prints the per-task table, the episodes 
 wall-clock and the end-to-end env steps per second (the same driver as ``craft_multitask.py``).
 
 Usage:
-    python benchmarks/maze_multitask.py [--recipe faithful|fast] [--minutes 30] [--target 0.9]
+    python benchmarks/maze_multitask.py [--recipe faithful|slices|fast] [--minutes 30] [--target 0.9]
         [overrides ...]
 
 The last line reads ``maze multitask [<agent>]: mean completion <M> after <E> episodes in <T> min``.

@@ -189,11 +189,22 @@ def case_train_default() -> dict:
     return _train(["collector.max_updates=20", "logger=none", "checkpoint.every=0", "threads=1"])
 
 
-def case_train_faithful_maze() -> dict:
-    """The paper's recipe on the maze with the curriculum: the linear critic, RMSProp."""
+def case_train_slices_maze() -> dict:
+    """The paper's hyperparameters on bootstrapped slices (``recipe=slices``, once named
+    ``faithful``) on the maze with the curriculum: the linear critic, RMSProp."""
     return _train(
-        ["recipe=faithful", "env=maze", "collector.max_updates=15", "logger=none",
+        ["recipe=slices", "env=maze", "collector.max_updates=15", "logger=none",
          "checkpoint.every=0", "threads=1", "eval.every=0"]
+    )  # fmt: skip
+
+
+def case_train_faithful() -> dict:
+    """The authors' estimator (``recipe=faithful``): whole episodes, Monte Carlo returns, TF1's
+    RMSProp and initialisation, the squared-norm scaling, the curriculum's period."""
+    return _train(
+        ["recipe=faithful", "collector.max_updates=6", "logger=none", "checkpoint.every=0",
+         "threads=1", "eval.every=0", "env.n_envs=20", "collector.frames_per_batch=300",
+         "curriculum.period=2"]
     )  # fmt: skip
 
 
@@ -217,7 +228,8 @@ CASES: dict[str, Callable[[], object]] = {
     "cliff_world": case_cliff_world,
     "cliff_sketch": case_cliff_sketch,
     "train_default": case_train_default,
-    "train_faithful_maze": case_train_faithful_maze,
+    "train_slices_maze": case_train_slices_maze,
+    "train_faithful": case_train_faithful,
     "train_cliff": case_train_cliff,
 }
 

@@ -75,7 +75,7 @@ def test_the_cli_refuses_a_typo_before_building_anything():
 
 
 def test_python_mappings_and_the_cli_get_the_same_defaults():
-    cli = composed("recipe=faithful")
+    cli = composed("recipe=slices")
     py = make_config({})
     assert OmegaConf.to_container(cli.env) == OmegaConf.to_container(py.env)
     for group in [*SCHEMAS, "agent", "checkpoint"]:

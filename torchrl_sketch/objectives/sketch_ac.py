@@ -26,6 +26,8 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators, default_value_kwargs
 from torchrl.objectives.value import GAE, TD0Estimator, TD1Estimator, TDLambdaEstimator
 
+from torchrl_sketch.objectives.returns import MonteCarloAdvantage
+
 __all__ = ["SketchActorCriticLoss"]
 
 _ESTIMATORS = {
@@ -144,7 +146,17 @@ class SketchActorCriticLoss(LossModule):
         self._in_keys = value
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams):
-        """Builds the advantage estimator (default: GAE with the loss's gamma and lambda)."""
+        """Builds the advantage estimator (default: GAE with the loss's gamma and lambda;
+        ``"mc"``: :class:`~torchrl_sketch.objectives.returns.MonteCarloAdvantage`, the return
+        already in the batch, as :class:`~torchrl_sketch.trainer.episodes.EpisodeCollector`
+        writes it)."""
+        if value_type == "mc" or value_type is MonteCarloAdvantage:
+            hp = {"deactivate_vmap": True, "num_chunks": 1, **hyperparams}
+            hp.pop("differentiable", None)
+            self._value_estimator = MonteCarloAdvantage(value_network=self.critic_network, **hp)
+            self.value_type = MonteCarloAdvantage
+            self._forward_value_estimator_keys()
+            return self
         value_type = self.default_value_estimator if value_type is None else value_type
         if value_type not in _ESTIMATORS:
             raise ValueError(

@@ -17,8 +17,10 @@ from torchrl.collectors import Collector
 from torchrl_sketch.agents import carried_state, reads_index, sketch_table
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
+from torchrl_sketch.optim import TFRMSprop
 from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
 from torchrl_sketch.trainer.config import Config, make_config
+from torchrl_sketch.trainer.episodes import EpisodeCollector
 
 __all__ = [
     "ENVS",
@@ -36,7 +38,7 @@ __all__ = [
 ]
 
 ENVS: dict[str, Callable[..., TaskWorld]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
-OPTIMIZERS = ("rmsprop", "adam")
+OPTIMIZERS = ("rmsprop", "tf_rmsprop", "adam")
 _CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min")
 
 
@@ -165,6 +167,8 @@ def make_optimizer(optim_cfg, params: Sequence[torch.nn.Parameter]) -> torch.opt
     o = optim_cfg
     if o.name == "rmsprop":
         return torch.optim.RMSprop(params, lr=o.lr, alpha=o.alpha)
+    if o.name == "tf_rmsprop":
+        return TFRMSprop(params, lr=o.lr, decay=o.alpha)
     if o.name == "adam":
         return torch.optim.Adam(params, lr=o.lr, fused=True)
     raise ValueError(f"unknown optimizer {o.name!r}; valid: {list(OPTIMIZERS)}")
@@ -203,8 +207,12 @@ def make_curriculum(curriculum_cfg, env: SketchEnv) -> CurriculumSampler:
     )  # fmt: skip
 
 
-def make_collector(env: SketchEnv, actor, frames_per_batch: int) -> Collector:
-    """TorchRL's single-process collector over ``env``, endless (the trainer stops it)."""
+def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None):
+    """TorchRL's single-process collector over ``env``, endless (the trainer stops it); with
+    ``cfg.collector.mode="episodes"`` the whole-episode collector of the authors' trainer."""
+    if cfg is not None and cfg.collector.mode == "episodes":
+        return EpisodeCollector(env, actor, frames_per_batch, gamma=cfg.loss.gamma,
+                                max_steps=cfg.env.max_steps)  # fmt: skip
     return Collector(
         env, actor, frames_per_batch=frames_per_batch, total_frames=-1,
         auto_register_policy_transforms=False,

@@ -48,6 +48,7 @@ __all__ = [
     "RECIPE_WORLDS",
     "check_recipe",
     "check_device",
+    "check_modes",
     "config_dir",
 ]
 
@@ -141,6 +142,9 @@ class ModularAgentConfig:
     log_std_init: float = -0.5  # continuous subpolicies: initial log std of the torques
     min_std: float = 0.0  # continuous subpolicies: a floor under the torque std
     obs_norm: bool = True  # continuous subpolicies: standardize observations (running stats)
+    # torch: torch's default initialisation | unit_scaling: TF1's uniform unit scaling x1.43,
+    # zero biases (the authors' code; the STOP bias stays stop_bias)
+    init: str = "torch"
 
 
 @dataclass
@@ -227,6 +231,9 @@ class LossConfig:
     name: str = "a2c"  # a2c (the paper) | ppo (clipped multi-epoch updates)
     gamma: float = 0.9
     lmbda: float = 1.0  # GAE's lambda; 1: the discounted return
+    # gae: TorchRL's GAE over the batch (bootstrapped at its end) | mc: the whole episode's
+    # discounted return, computed by collector.mode=episodes (the paper's q_i)
+    estimator: str = "gae"
     entropy_coef: float = 0.001
     critic_coef: float = 1.0
     clip_epsilon: float | None = None  # PPO's clip; None: the plain policy gradient
@@ -239,10 +246,13 @@ class LossConfig:
 class OptimConfig:
     """The optimizer, gradient clipping and the learning-rate schedule."""
 
-    name: str = "rmsprop"  # rmsprop | adam
+    name: str = "rmsprop"  # rmsprop | tf_rmsprop (TF1's, as in the authors' code) | adam
     lr: float = 1e-3
     alpha: float = 0.99  # RMSProp's decay
     max_grad_norm: float = 1.0
+    # norm: clip the gradient's norm at max_grad_norm | squared_norm: scale it by
+    # min(1, 1 / |g|^2) (the authors' code)
+    rescale: str = "norm"
     lr_final: float | None = None  # with anneal_frames: linear decay to it
     anneal_frames: int | None = None  # env steps of the decay
 
@@ -266,6 +276,9 @@ class CollectorConfig:
     """Batches and stopping rules (any of them ends training)."""
 
     frames_per_batch: int = 2000  # D transitions per update
+    # steps: slices of the running worlds (TorchRL's Collector) | episodes: whole episodes, one
+    # per world in lockstep, until D transitions (the authors' trainer; with loss.estimator=mc)
+    mode: str = "steps"
     max_updates: int | None = None
     max_frames: int | None = None
     max_episodes: int | None = 4_000_000
@@ -379,7 +392,12 @@ def make_config(cfg: Mapping | DictConfig | None = None) -> DictConfig:
 
 
 # the worlds each recipe of conf/recipe/ is made for
-RECIPE_WORLDS = {"fast": ("craft", "maze"), "faithful": ("craft", "maze"), "cliff": ("cliff",)}
+RECIPE_WORLDS = {
+    "fast": ("craft", "maze"),
+    "faithful": ("craft", "maze"),
+    "slices": ("craft", "maze"),
+    "cliff": ("cliff",),
+}
 
 
 def check_recipe(cfg) -> None:
@@ -394,6 +412,27 @@ def check_recipe(cfg) -> None:
         f"env={world}: add recipe={fits[0] if fits else '<one for ' + world + '>'}"
         + (f" (recipes for {world}: {fits})" if len(fits) > 1 else "")
     )
+
+
+def check_modes(cfg) -> None:
+    """Refuses an unknown collector mode, estimator, gradient rescaling or initialisation, and
+    a whole-episode collector without the Monte Carlo estimator (or the reverse)."""
+    choices = {
+        "collector.mode": (cfg.collector.mode, ("steps", "episodes")),
+        "loss.estimator": (cfg.loss.estimator, ("gae", "mc")),
+        "optim.rescale": (cfg.optim.rescale, ("norm", "squared_norm")),
+    }
+    if "init" in cfg.agent:
+        choices["agent.init"] = (cfg.agent.init, ("torch", "unit_scaling"))
+    for key, (value, valid) in choices.items():
+        if value not in valid:
+            raise ConfigError(f"{key}={value!r}: expected one of {list(valid)}")
+    if (cfg.collector.mode == "episodes") != (cfg.loss.estimator == "mc"):
+        raise ConfigError(
+            f"collector.mode={cfg.collector.mode} with loss.estimator={cfg.loss.estimator}: the "
+            "Monte Carlo estimator reads the whole-episode returns that collector.mode=episodes "
+            "writes, and GAE needs the time order that mode drops; set both or neither"
+        )
 
 
 def check_device(name: str):

@@ -19,6 +19,8 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from torchrl_sketch.agents import build_agent
+from torchrl_sketch.objectives import SketchActorCriticLoss
+from torchrl_sketch.optim import init_unit_scaling_, rescale_by_squared_norm_
 from torchrl_sketch.trainer import checkpoint as ckpt
 from torchrl_sketch.trainer.builders import (
     LinearDecay,
@@ -29,7 +31,7 @@ from torchrl_sketch.trainer.builders import (
     make_optimizer,
     make_sketch_env,
 )
-from torchrl_sketch.trainer.config import check_device, check_recipe
+from torchrl_sketch.trainer.config import check_device, check_modes, check_recipe
 from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
 from torchrl_sketch.trainer.logging import (
     close_logger,
@@ -65,6 +67,7 @@ class Trainer:
     ) -> None:
         self.cfg = cfg = as_config(cfg)
         check_recipe(cfg)
+        check_modes(cfg)
         self.device = check_device(cfg.device)
         self.seed = cfg.seed
         torch.manual_seed(self.seed)
@@ -77,7 +80,10 @@ class Trainer:
         self.frames_per_batch = cfg.collector.frames_per_batch
         if cfg.env.n_envs < 1:
             raise ValueError(f"env.n_envs={cfg.env.n_envs}: expected at least one env")
-        if self.frames_per_batch < 1 or self.frames_per_batch % cfg.env.n_envs:
+        self.episodic = cfg.collector.mode == "episodes"
+        if self.frames_per_batch < 1 or (
+            not self.episodic and self.frames_per_batch % cfg.env.n_envs
+        ):
             raise ValueError(
                 f"collector.frames_per_batch={self.frames_per_batch} must be a positive multiple "
                 f"of env.n_envs={cfg.env.n_envs}"
@@ -86,6 +92,15 @@ class Trainer:
         self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
         self.holdout = holdout_tasks(cfg.env, self.env.world.rules.sketches)  # never trained on
         agent = build_agent(cfg, self.env)
+        if cfg.agent.get("init", "torch") == "unit_scaling":  # the authors' TF1 initialisation
+            for module in (agent.policy, agent.critic):
+                if module is not None:
+                    init_unit_scaling_(module)
+        if self.episodic and not isinstance(agent.loss, SketchActorCriticLoss):
+            raise ValueError(
+                f"collector.mode=episodes trains the sketch actor-critic loss (paper eq. 2-3); "
+                f"agent {cfg.agent.name!r} brings {type(agent.loss).__name__}"
+            )
         for module in (agent.policy, agent.critic, agent.loss, agent.actor, agent.eval_actor):
             if module is not None:  # built on the CPU; the learner runs on the env's device
                 module.to(self.device)
@@ -94,7 +109,7 @@ class Trainer:
         )  # fmt: skip
         self.learner = agent.learner  # None: the on-policy update below
         self.eval_actor = agent.eval_actor if agent.eval_actor is not None else agent.actor
-        self.loss.make_value_estimator()
+        self.loss.make_value_estimator("mc" if cfg.loss.estimator == "mc" else None)
         self.params = list(self.policy.parameters())
         if self.critic is not None:
             self.params += list(self.critic.parameters())
@@ -109,7 +124,7 @@ class Trainer:
         self._saved_at = -1  # the update of the last checkpoint this run wrote
         self.logger = make_logger(cfg.logger, self.run_dir)
         log_config(self.logger, cfg)
-        self.collector = make_collector(self.env, self.actor, self.frames_per_batch)
+        self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg)
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
 
@@ -172,7 +187,10 @@ class Trainer:
                 total = self.check_finite(out)
                 self.optim.zero_grad(set_to_none=True)
                 total.backward()
-                grad_norm = nn.utils.clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
+                if self.cfg.optim.rescale == "squared_norm":  # the authors' g * min(1, 1/|g|^2)
+                    grad_norm = rescale_by_squared_norm_(self.params).sqrt()
+                else:
+                    grad_norm = nn.utils.clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
                 self.optim.step()
         norm = getattr(self.policy, "norm", None)  # running observation statistics, if any:
         if norm is not None:  # updated after the epochs, so each batch trains under its own
@@ -301,8 +319,12 @@ class Trainer:
         iterator = iter(self.collector)
         while not self._done():
             batch = next(iterator)
-            self.frames += batch.numel()
-            self.episodes += self.curriculum.update(batch)
+            if self.episodic:  # every step the worlds took, every episode of the rounds
+                self.frames += self.collector.env_steps
+                self.episodes += self.curriculum.update(self.collector.episode_ends)
+            else:
+                self.frames += batch.numel()
+                self.episodes += self.curriculum.update(batch)
             stats = self._update(batch)
             self.updates += 1
             self.curriculum.step()  # the authors' period mode recomputes every N updates
