@@ -94,6 +94,9 @@ def test_installed_wheel_trains_and_evaluates_outside_the_checkout(wheel_env):
          cwd=work, env=env)  # fmt: skip
     final = json.loads((run / "final.json").read_text())
     assert final["update"] == 3 and final["frames"] == 240
+    result = json.loads((run / "result.json").read_text())
+    assert result["calls"] == 1 and result["final"] == final and result["frames"] == 240
+    assert result["config"]["collector"]["max_updates"] == 3
     res = _run([str(bin_dir / "torchrl-sketch-evaluate"), f"checkpoint={run / 'checkpoint.pt'}",
                 "episodes=2", "n_envs=20", f"out={work / 'eval'}"], cwd=work, env=env)  # fmt: skip
     table = json.loads((work / "eval" / "evaluation.json").read_text())

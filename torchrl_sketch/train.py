@@ -2,11 +2,14 @@
 
 Config groups live in ``conf/`` (env, agent, loss, optim, curriculum, collector, eval, logger,
 recipe) over the schemas of :mod:`torchrl_sketch.trainer.config`. Each run writes its outputs
-(checkpoint, learning curve, logs) to Hydra's run folder.
+(checkpoint, learning curve, logs, ``final.json`` and ``result.json``) to Hydra's run
+folder; ``checkpoint.resume=auto`` continues the run folder's own run (a sweep's jobs resume
+where an earlier call stopped).
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import hydra
@@ -28,6 +31,22 @@ def format_table(names: list[str], values: list[float]) -> str:
     return "\n".join(lines)
 
 
+def write_result(trainer: Trainer, summary: dict, final: dict, path: Path) -> Path:
+    """The run's result file: its config, budget used (env steps, episodes, updates, minutes,
+    the calls it took), the evaluation curve, the best and the final per-task tables."""
+    from omegaconf import OmegaConf
+
+    result = {
+        "config": OmegaConf.to_container(trainer.cfg, resolve=True),
+        "updates": trainer.updates, "frames": trainer.frames, "episodes": trainer.episodes,
+        "minutes": trainer.elapsed / 60, "calls": trainer.calls, "fps": summary["fps"],
+        "curve": [h for h in trainer.history if not h.get("final")],
+        "best": trainer.best(), "final": final,
+    }  # fmt: skip
+    path.write_text(json.dumps(result, indent=1))
+    return path
+
+
 @hydra.main(config_path=CONF, config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     tune_malloc()
@@ -35,6 +54,7 @@ def main(cfg: DictConfig) -> float:
     trainer = Trainer(cfg, run_dir=run_dir, progress=True)
     summary = trainer.train()
     final = trainer.finish()  # evaluated, plotted, logged, written to final.json
+    write_result(trainer, summary, final, run_dir / "result.json")
     curve = run_dir / "learning_curve.png"
     print(format_table(list(final["per_task"]), list(final["per_task"].values())))
     print(

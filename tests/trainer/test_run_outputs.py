@@ -208,3 +208,19 @@ def test_progress_bar_shows_the_run_folder_a_total_and_the_final_evaluation(tmp_
     assert f"run folder: {tmp_path}" in shown
     assert "100%|" in shown and "<00:00" in shown  # the fraction of the bound, with an ETA
     assert "final evaluation" in shown and f"/{2 * len(t.env.task_names)}" in shown
+
+
+def test_resume_auto_continues_the_run_folder_and_refuses_another_config(tmp_path):
+    from torchrl_sketch.trainer import CheckpointError
+
+    auto = {"checkpoint": {"every": 1, "resume": "auto"}, "eval": {"every": 0}}
+    first = Trainer(small_cfg(collector={"max_updates": 2}, **auto), run_dir=tmp_path)
+    assert first.updates == 0  # nothing to resume yet
+    first.train()
+    second = Trainer(small_cfg(collector={"max_updates": 4}, threads=1, **auto), run_dir=tmp_path)
+    assert second.updates == 2 and second.calls == 1
+    assert second.train()["calls"] == 2 and second.updates == 4
+    with pytest.raises(CheckpointError, match=r"another config \(loss.gamma: 0.9 -> 0.5\)"):
+        Trainer(small_cfg(loss={"gamma": 0.5}, **auto), run_dir=tmp_path)
+    with pytest.raises(ValueError, match="needs a run folder"):
+        Trainer(small_cfg(**auto))

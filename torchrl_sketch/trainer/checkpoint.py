@@ -26,6 +26,7 @@ __all__ = [
     "identity",
     "trainer_state",
     "previous_path",
+    "check_same_config",
     "save_checkpoint",
     "read_checkpoint",
     "load_into",
@@ -67,12 +68,43 @@ def trainer_state(trainer) -> dict[str, Any]:
             "frames": trainer.frames,
             "episodes": trainer.episodes,
             "elapsed": trainer.elapsed,
+            "calls": trainer.calls,
         },  # fmt: skip
         "history": trainer.history,
         "warm_start": trainer.warm_start_info,
         # the run's whole config, so a checkpoint evaluates without its run folder
         "config": OmegaConf.to_container(trainer.cfg, resolve=True),
     }
+
+
+# config entries a resumed run may change between calls: its budget (a longer run continues a
+# shorter one), the thread count, logging
+RESUMABLE_CHANGES = ("checkpoint.resume", "collector.max_minutes", "collector.max_updates",
+                     "collector.max_frames", "collector.max_episodes", "threads", "logger",
+                     "eval.final_minutes")  # fmt: skip
+
+
+def check_same_config(path: str | Path, cfg) -> None:
+    """Refuses to resume the checkpoint at ``path`` under a config that differs from the one it
+    was trained with (beyond :data:`RESUMABLE_CHANGES`), naming every differing entry."""
+    from torchrl_sketch.trainer.logging import flat_config
+
+    state = torch.load(path, weights_only=True, map_location="cpu")
+    if state.get("config") is None:
+        return  # an older checkpoint: nothing to compare
+    old, new = flat_config(state["config"]), flat_config(cfg)
+
+    def kept(key: str) -> bool:
+        return not any(key == k or key.startswith(k + ".") for k in RESUMABLE_CHANGES)
+
+    diff = sorted(k for k in old.keys() | new.keys() if kept(k) and old.get(k) != new.get(k))
+    if diff:
+        shown = ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:8])
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was trained with another config ({shown}"
+            + (f", and {len(diff) - 8} more" if len(diff) > 8 else "")
+            + "); resume it with its own config, or give this run another folder"
+        )
 
 
 def previous_path(path: str | Path) -> Path:
@@ -163,6 +195,7 @@ def load_into(trainer, path: str | Path) -> None:
     c = state["counters"]
     trainer.updates, trainer.frames = c["updates"], c["frames"]
     trainer.episodes, trainer.elapsed = c["episodes"], c["elapsed"]
+    trainer.calls = c.get("calls", 1)
     trainer.history = list(state.get("history", []))
     trainer.warm_start_info = state.get("warm_start")
     trainer.last_good = path

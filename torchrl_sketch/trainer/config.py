@@ -314,7 +314,9 @@ class CheckpointConfig:
     """Checkpoints: exact resume, or a warm start from another run."""
 
     every: int = 100  # updates between checkpoints (0: none)
-    resume: str | None = None  # continue this checkpoint's run exactly
+    resume: str | None = (
+        None  # continue this checkpoint's run exactly; auto: the run folder's, if any
+    )
     init: str | None = None  # start from its policy and the critic of the shared tasks
     init_fresh_stop: bool = False  # with init: keep this run's initial STOP heads
 

@@ -118,6 +118,7 @@ class Trainer:
         self.curriculum = make_curriculum(cfg.curriculum, self.env)
         self.env.task_probs = self.curriculum.probs()
         self.updates = self.frames = self.episodes = 0
+        self.calls = 0  # train() calls that made this run (a resume continues the count)
         self.elapsed = 0.0
         self.history: list[dict[str, Any]] = []
         self.last_good: Path | None = None
@@ -139,7 +140,14 @@ class Trainer:
                 "checkpoint.init_fresh_stop=True needs checkpoint.init (it chooses the warm "
                 "start's STOP heads)"
             )
-        if c.resume:
+        if c.resume == "auto":  # a sweep's job: continue its own run folder's run, if any
+            if self.run_dir is None:
+                raise ValueError("checkpoint.resume=auto needs a run folder (run_dir)")
+            path = self.run_dir / "checkpoint.pt"
+            if path.is_file():
+                ckpt.check_same_config(path, self.cfg)
+                self.load_checkpoint(path)
+        elif c.resume:
             self.load_checkpoint(c.resume)
         if c.init:
             self.warm_start(c.init, fresh_stop=c.init_fresh_stop)
@@ -304,6 +312,7 @@ class Trainer:
         from tqdm.auto import tqdm
 
         c = self.cfg
+        self.calls += 1
         if self.progress and self.run_dir is not None:
             tqdm.write(f"run folder: {self.run_dir}")
         # the bar counts thousandths of the binding bound (updates, env steps, episodes or
@@ -362,6 +371,7 @@ class Trainer:
             "history": self.history,
             "best": self.best(),
             "warm_start": self.warm_start_info,
+            "calls": self.calls,
         }
 
     def best(self) -> dict[str, Any] | None:
