@@ -1,0 +1,210 @@
+"""Where the learner's time goes: the improved recipe (``recipe=fast``) on the crafting world
+for a fixed number of updates, each part timed per env step, with one and with two threads.
+
+Parts (µs per env step): the world's own step (``advance``, ``observe``, resets), the sketch
+layer around it, the rest of ``step_and_maybe_reset`` (TensorDict work), the policy's forward
+during collection, the collector's own bookkeeping (the rest of collection), the curriculum,
+value estimation, the loss's forward, its backward, the optimizer, the rest of the update
+(minibatch selection, gradient clipping, statistics), logging; and one periodic evaluation,
+amortised over ``eval.every`` updates. Each thread count runs in its own process.
+
+Usage:
+    python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [overrides ...]
+
+The last line reads ``train_profile: <N> env steps/s end to end with 1 thread, <M> with 2``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PARTS = (
+    "world", "sketch layer", "step_and_maybe_reset rest", "policy (collection)",
+    "collector rest", "curriculum", "value estimation", "loss forward", "loss backward",
+    "optimizer", "update rest", "logging", "evaluation (amortised)",
+)  # fmt: skip
+
+
+class Timers:
+    """Accumulated seconds per part; ``wrap`` times an instance's method in place."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = defaultdict(float)
+        self.phase = "collect"
+
+    def wrap(self, obj, name: str, part: str | dict[str, str]) -> None:
+        inner = getattr(obj, name)
+
+        def timed(*args, **kwargs):
+            key = part if isinstance(part, str) else part[self.phase]
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.total[key] += time.perf_counter() - start
+
+        setattr(obj, name, timed)
+
+
+def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 50) -> dict:
+    """Runs the recipe for ``updates`` updates with ``threads`` threads; seconds per part."""
+    import torch
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import torchrl_sketch.trainer.loop as loop
+    from torchrl_sketch.perf import tune_malloc
+    from torchrl_sketch.train import CONF
+    from torchrl_sketch.trainer import Trainer
+
+    tune_malloc()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("config", overrides=[
+            "recipe=fast", "logger=csv", f"threads={threads}", "checkpoint.every=0",
+            "eval.every=0", "collector.max_minutes=null", "collector.max_episodes=null",
+            f"collector.max_updates={updates}", *overrides])  # fmt: skip
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    import tempfile
+
+    run_dir = Path(tempfile.mkdtemp(prefix="train_profile_"))
+    trainer = Trainer(cfg, run_dir=run_dir)
+    t = Timers()
+    env, world = trainer.env, trainer.env.world
+    for name in ("advance", "observe", "observe_with_spares", "reset_rows", "start_episodes"):
+        if hasattr(world, name):
+            t.wrap(world, name, "world")
+    t.wrap(env, "_step", "sketch+world")
+    t.wrap(env, "_reset", "sketch+world")
+    t.wrap(env, "step_and_maybe_reset", "env")
+    t.wrap(trainer.actor, "forward", {"collect": "policy (collection)", "update": "loss actor",
+                                      "eval": "evaluation policy"})  # fmt: skip
+    t.wrap(trainer.curriculum, "update", "curriculum")
+    t.wrap(trainer.loss.value_estimator, "forward", "value estimation")
+    t.wrap(trainer.loss, "forward", "loss forward")
+    t.wrap(trainer.optim, "step", "optimizer")
+    backward = torch.autograd.backward
+
+    def timed_backward(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return backward(*args, **kwargs)
+        finally:
+            t.total["loss backward"] += time.perf_counter() - start
+
+    update = trainer._update
+
+    def timed_update(batch):
+        t.phase = "update"
+        start = time.perf_counter()
+        try:
+            return update(batch)
+        finally:
+            t.total["update"] += time.perf_counter() - start
+            t.phase = "collect"
+
+    trainer._update = timed_update
+    log_scalars = loop.log_scalars
+
+    def timed_log(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return log_scalars(*args, **kwargs)
+        finally:
+            t.total["logging"] += time.perf_counter() - start
+
+    loop.log_scalars = timed_log
+    torch.autograd.backward = timed_backward
+    try:
+        start = time.perf_counter()
+        trainer.train()
+        wall = time.perf_counter() - start
+    finally:
+        torch.autograd.backward = backward
+        loop.log_scalars = log_scalars
+    t.phase = "eval"
+    start = time.perf_counter()
+    trainer.evaluate()
+    evaluation = time.perf_counter() - start
+    frames = trainer.frames
+    s = dict(t.total)
+    sketch = s.pop("sketch+world", 0.0)
+    env_total = s.pop("env", 0.0)
+    update_total = s.pop("update", 0.0)
+    s.pop("loss actor", None)  # inside the loss's forward
+    s.pop("evaluation policy", None)  # inside the evaluation
+    parts = {
+        "world": s.get("world", 0.0),
+        "sketch layer": sketch - s.get("world", 0.0),
+        "step_and_maybe_reset rest": env_total - sketch,
+        "policy (collection)": s.get("policy (collection)", 0.0),
+        "curriculum": s.get("curriculum", 0.0),
+        "value estimation": s.get("value estimation", 0.0),
+        "loss forward": s.get("loss forward", 0.0),
+        "loss backward": s.get("loss backward", 0.0),
+        "optimizer": s.get("optimizer", 0.0),
+        "logging": s.get("logging", 0.0),
+    }
+    parts["update rest"] = update_total - sum(
+        parts[k] for k in ("value estimation", "loss forward", "loss backward", "optimizer")
+    )
+    collect = wall - update_total - parts["curriculum"] - parts["logging"]
+    parts["collector rest"] = collect - env_total - parts["policy (collection)"]
+    parts["evaluation (amortised)"] = evaluation / eval_every * updates  # one per eval_every
+    every = eval_every
+    return {"threads": threads, "frames": frames, "wall": wall, "evaluation": evaluation,
+            "eval_every": every, "parts": parts,
+            "torch_threads": torch.get_num_threads()}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--updates", type=int, default=30)
+    p.add_argument("--threads", default="1,2", help="comma-separated thread counts")
+    p.add_argument("--eval-every", type=int, default=50, help="the recipe's evaluation period")
+    p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("overrides", nargs="*")
+    args = p.parse_args(argv)
+    if args.child is not None:  # one thread count, in its own process
+        print(
+            "RESULT "
+            + json.dumps(profile(args.updates, args.child, args.overrides, args.eval_every))
+        )
+        return {}
+    results = []
+    for n in [int(x) for x in args.threads.split(",")]:
+        cmd = [sys.executable, __file__, "--child", str(n), "--updates", str(args.updates),
+               "--eval-every", str(args.eval_every), *args.overrides]  # fmt: skip
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
+        line = next(x for x in out.stdout.splitlines() if x.startswith("RESULT "))
+        results.append(json.loads(line[len("RESULT ") :]))
+    head = "| part | " + " | ".join(f"{r['threads']} thread(s): µs/step (share)" for r in results)
+    print(head + " |")
+    print("|---|" + "---|" * len(results))
+    for part in PARTS:
+        cells = []
+        for r in results:
+            us = 1e6 * r["parts"][part] / r["frames"]
+            total = sum(r["parts"].values())
+            cells.append(f"{us:.2f} ({100 * r['parts'][part] / total:.0f}%)")
+        print(f"| {part} | " + " | ".join(cells) + " |")
+    totals = [f"{1e6 * sum(r['parts'].values()) / r['frames']:.2f}" for r in results]
+    print("| total | " + " | ".join(totals) + " |")
+    for r in results:
+        print(f"{r['threads']} thread(s): {r['frames']:,} env steps in {r['wall']:.1f} s, "
+              f"{r['frames'] / r['wall']:,.0f} env steps/s end to end (evaluation: "
+              f"{r['evaluation']:.1f} s each, every {r['eval_every']} updates)")  # fmt: skip
+    rates = [f"{r['frames'] / r['wall']:,.0f}" for r in results]
+    print("train_profile: " + ", ".join(f"{rate} env steps/s end to end with {r['threads']} "
+                                        f"thread(s)" for rate, r in zip(rates, results)))  # fmt: skip
+    return {"results": results}
+
+
+if __name__ == "__main__":
+    main()

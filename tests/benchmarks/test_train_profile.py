@@ -1,0 +1,25 @@
+"""benchmarks/train_profile.py: every part is timed, the parts add up to the run, and the
+last line names the end-to-end rate per thread count."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+
+def test_profile_parts_add_up(capsys):
+    from train_profile import PARTS, main
+
+    out = main(["--updates", "2", "--threads", "1", "--eval-every", "2", "env.n_envs=16",
+                "collector.frames_per_batch=256", "eval.n_envs=40", "eval.episodes_per_task=2"])  # fmt: skip
+    (r,) = out["results"]
+    assert r["frames"] == 512 and r["torch_threads"] == 1
+    assert set(r["parts"]) == set(PARTS)
+    measured = {k: v for k, v in r["parts"].items() if k != "evaluation (amortised)"}
+    assert abs(sum(measured.values()) - r["wall"]) < 1e-6 * max(1.0, r["wall"])
+    assert all(v >= 0 for k, v in measured.items() if k != "collector rest")
+    assert r["parts"]["world"] > 0 and r["parts"]["loss backward"] > 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("train_profile: ") and "end to end with 1 thread(s)" in last
