@@ -1,0 +1,212 @@
+"""benchmarks/experiments.py: every experiment end to end at ``--budget smoke`` (one Hydra
+multirun each, on the joblib launcher's two workers), its result files, aggregates and figures;
+a rerun resumes its runs; the SLURM launcher config composes; bad input is refused before
+anything is written."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+from experiments import EXPERIMENTS, TABLE1_AGENTS, ExperimentError, check_runs, main  # noqa: E402
+
+SMOKE = ["--budget", "smoke", "--jobs", "2", "--launcher", "joblib"]
+CURVES = ("fig3a", "fig3b", "fig3c", "fig4a", "fig4b", "fig4c")
+# env steps of a smoke run: 3 updates of the budget's batch
+FRAMES = {"craft": 3 * 800, "maze": 3 * 800, "cliff": 3 * 200}
+# the curriculum groups' (length bound, weighting)
+CURRICULA = {"default": (True, True), "no_length": (False, True), "no_weight": (True, False),
+             "none": (False, False)}  # fmt: skip
+
+
+def digest(folder: Path) -> dict[str, str]:
+    return {str(f.relative_to(folder)): hashlib.sha1(f.read_bytes()).hexdigest()
+            for f in sorted(folder.rglob("*")) if f.is_file()}  # fmt: skip
+
+
+def read(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """Every experiment at the smoke budget, under one root: (root, the last lines)."""
+    root = tmp_path_factory.mktemp("experiments")
+    threads = torch.get_num_threads()
+    try:
+        lines = main(["all", *SMOKE, "--root", str(root)])
+    finally:
+        torch.set_num_threads(threads)  # table1's runs set this process's threads
+    return root, lines
+
+
+def copy_of(smoke, tmp_path: Path, name: str) -> Path:
+    """A root holding a copy of one experiment's folders (for the tests that rerun it)."""
+    root, _ = smoke
+    for part in ("results", "runs"):
+        shutil.copytree(root / part / f"{name}_fast", tmp_path / part / f"{name}_fast")
+    return tmp_path
+
+
+@pytest.mark.parametrize("name", CURVES)
+def test_each_run_its_tables_and_the_figure(smoke, name):
+    root, lines = smoke
+    exp = EXPERIMENTS[name]
+    results = root / "results" / f"{name}_fast"
+    manifest = read(results / "manifest.json")
+    assert (manifest["experiment"], manifest["recipe"], manifest["budget"], manifest["seeds"]) == (
+        name, "fast", "smoke", [0]
+    )  # fmt: skip
+    assert read(root / "runs" / f"{name}_fast" / "manifest.json") == manifest
+    files = {f.name for f in results.glob("*_seed*.json")}
+    assert files == {f"{arm}_seed0.json" for arm in exp.arms}
+    for arm, spec in exp.arms.items():
+        run = read(results / f"{arm}_seed0.json")
+        cfg = run["config"]
+        assert (run["arm"], run["seed"], cfg["seed"], cfg["env"]["name"]) == (arm, 0, 0, exp.world)
+        assert cfg["recipe"] == ("cliff" if exp.world == "cliff" else "fast")
+        assert (run["updates"], run["frames"], run["calls"]) == (3, FRAMES[exp.world], 1)
+        assert cfg["agent"]["name"] == spec.groups["agent"] and cfg["threads"] == 1
+        flags = CURRICULA.get(spec.groups.get("curriculum", "default"))
+        assert (cfg["curriculum"]["length_bound"], cfg["curriculum"]["weighting"]) == flags
+        for key, value in spec.values.items():  # the arm's own settings reached the run
+            node = cfg
+            for part in key.split("."):
+                node = node[part]
+            assert node == (None if value == "null" else value)
+        assert len(run["final"]["per_task"]) == (4 if exp.world == "cliff" else 10)
+        assert Path(run["run_dir"]) == root / "runs" / f"{name}_fast" / f"{arm}_seed0"
+    curves = pd.read_csv(results / "curves.csv")
+    final = pd.read_csv(results / "final.csv")
+    assert list(curves.arm.unique()) == list(final.arm) == list(exp.arms)
+    assert (final.runs == 1).all() and (final.mean_low <= final["mean"] + 1e-9).all()
+    assert final.set_index("arm").paper.dropna().to_dict() == {
+        a: s.paper for a, s in exp.arms.items() if s.paper is not None
+    }
+    stem = root / "figures" / f"{exp.artefact}_fast"
+    assert stem.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = stem.with_suffix(".svg").read_text()
+    assert ("env steps" if exp.x == "frames" else "training episodes") in svg
+    assert all(spec.label in svg for spec in exp.arms.values())
+    if "q_automaton" in exp.arms:
+        assert "best evaluation per seed" in svg
+    if name in ("fig3a", "fig4a", "fig4b"):  # the paper's values, dashed
+        assert "0.89 (" in svg
+    line = next(x for x in lines if x.startswith(f"{name} (fast, smoke): "))
+    assert all(f"{arm} " in line for arm in exp.arms)
+
+
+def test_fig4c_colours_tasks_by_length_and_steps_l_max(smoke):
+    root, _ = smoke
+    results = root / "results" / "fig4c_fast"
+    run = read(results / "modular_seed0.json")
+    assert [r["update"] for r in run["curve"]] == [2] and run["curve"][0]["l_max"] >= 1
+    tasks = pd.read_csv(results / "tasks.csv")
+    lengths = tasks.groupby("task").length.first().to_dict()
+    assert lengths["make plank"] == 2 and lengths["get gem"] == 5 and len(lengths) == 10
+    svg = (root / "figures" / "fig4c_tasks_fast.svg").read_text()
+    assert all(f"sketch length {n}" in svg for n in (2, 3, 4, 5)) and "curriculum l_max" in svg
+
+
+def test_table1_has_every_agent_and_the_papers_values(smoke):
+    root, lines = smoke
+    results = root / "results" / "table1_fast"
+    assert {f.name for f in results.glob("*_seed*.json")} == {
+        f"{a}_seed0.json" for a in TABLE1_AGENTS
+    }
+    table = (root / "figures" / "table1_fast.md").read_text()
+    rows = [r for r in table.splitlines() if r.startswith("| ") and "agent" not in r]
+    assert [r.split(" | ")[0][2:] for r in rows] == list(TABLE1_AGENTS)
+    assert "(0.89)" in rows[0] and "(0.77)" in rows[0] and "(0.76)" in rows[0]
+    assert "option_critic zero-shot: — (it never reads a sketch)" in table
+    long = pd.read_csv(results / "table1.csv")
+    assert set(long[long.agent == "modular"].column) == {"multitask", "zero-shot", "adaptation"}
+    assert "zero-shot" not in set(long[long.agent == "independent"].column)
+    assert lines[-1].startswith("table1 (fast, smoke): modular multitask ")
+
+
+def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
+    root = copy_of(smoke, tmp_path, "fig4c")
+    results, runs = root / "results" / "fig4c_fast", root / "runs" / "fig4c_fast"
+    before = {**digest(results), **{f"runs/{k}": v for k, v in digest(runs).items()}}
+    with pytest.raises(SystemExit, match=r"another config \(loss.gamma: None -> '0.5'\)"):
+        main(["fig4c", *SMOKE, "--root", str(root), "loss.gamma=0.5"])
+    with pytest.raises(SystemExit, match="holds fig4c .* budget smoke.*not fig4c .*budget full"):
+        main(["fig4c", "--budget", "full", "--root", str(root)])
+    assert {**digest(results), **{f"runs/{k}": v for k, v in digest(runs).items()}} == before
+    # a change the manifest cannot see (a config file edited since): the checkpoint's config
+    overrides = read(results / "manifest.json")["overrides"]
+    with pytest.raises(ExperimentError, match=r"loss.gamma: 0.9 -> 0.5"):
+        check_runs(EXPERIMENTS["fig4c"], "fast", [0], [*overrides, "loss.gamma=0.5"], runs)
+    # a longer budget continues the run from its checkpoint
+    main(["fig4c", *SMOKE, "--root", str(root), "collector.max_updates=4"])
+    run = read(results / "modular_seed0.json")
+    assert (run["updates"], run["calls"], run["frames"]) == (4, 2, 4 * 800)
+    assert [r["update"] for r in run["curve"]] == [2, 4]
+
+
+def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):
+    root, _ = smoke
+    other = root / "results" / "fig3a_fast"
+    before = digest(other)
+    with pytest.raises(SystemExit, match="holds fig3a .*not fig4a"):
+        main(["fig4a", *SMOKE, "--root", str(tmp_path), "--results", str(other)])
+    assert digest(other) == before and not any(tmp_path.iterdir())
+    stranger = tmp_path / "mine"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("not an experiment's")
+    with pytest.raises(SystemExit, match="has no manifest.json"):
+        main(["fig4c", *SMOKE, "--root", str(tmp_path), "--runs", str(stranger)])
+    assert digest(tmp_path) == {"mine/notes.txt": digest(stranger)["notes.txt"]}
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["fig3c", "--recipe", "faithful"], "the cliff world has one recipe"),
+        (["fig4c", "loss.gamma=0.9,0.99"], "is a sweep"),
+        (["fig4a", "agent.critic=state"], "agent.critic is set by fig4a itself"),
+        (["fig4c", "seed=3"], "seed is set by fig4c itself"),
+        (["fig4c", "--aggregate-only"], "has no manifest.json"),
+    ],
+)
+def test_bad_input_fails_before_writing(tmp_path, argv, message):
+    with pytest.raises(SystemExit, match=message):
+        main([*argv, *SMOKE, "--root", str(tmp_path)])
+    assert not any(tmp_path.iterdir())
+
+
+def test_an_unknown_experiment_names_the_choices(tmp_path, capsys):
+    with pytest.raises(SystemExit) as err:
+        main(["fig9", *SMOKE, "--root", str(tmp_path)])
+    assert err.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'fig9'" in err and all(name in err for name in EXPERIMENTS)
+    assert not any(tmp_path.iterdir())
+
+
+def test_the_slurm_launcher_config_composes():
+    from experiments import launcher_overrides
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.utils import instantiate
+
+    from torchrl_sketch.train import CONF
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("config", overrides=launcher_overrides("slurm", 8), return_hydra_config=True)
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("submitit_launcher.SlurmLauncher")
+    assert (launcher.timeout_min, launcher.cpus_per_task, launcher.mem_gb) == (1440, 1, 8)
+    assert launcher.array_parallelism == 8 and launcher.partition is None
+    assert type(instantiate(launcher)).__name__ == "SlurmLauncher"
