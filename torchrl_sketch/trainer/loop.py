@@ -45,6 +45,10 @@ from torchrl_sketch.trainer.logging import (
 
 __all__ = ["Trainer", "TrainingDiverged"]
 
+# seconds between redraws of learning_curve.png at periodic evaluations (the final one always
+# draws it): drawing the per-task panels takes a second or two
+PLOT_EVERY_S = 60.0
+
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite; the last good checkpoint is left in place."""
@@ -123,6 +127,7 @@ class Trainer:
         self.history: list[dict[str, Any]] = []
         self.last_good: Path | None = None
         self._saved_at = -1  # the update of the last checkpoint this run wrote
+        self._plotted_at = -float("inf")  # when learning_curve.png was last drawn
         self.logger = make_logger(cfg.logger, self.run_dir)
         log_config(self.logger, cfg)
         self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg)
@@ -304,7 +309,8 @@ class Trainer:
                                   **{f"eval/{k}": v for k, v in row["per_task"].items()}},
                     self.frames)  # fmt: skip
         self.history.append(row)
-        self.plot()
+        if time.monotonic() - self._plotted_at >= PLOT_EVERY_S:  # a plot costs a second or two
+            self.plot()
         return completion
 
     def train(self) -> dict[str, Any]:
@@ -384,6 +390,7 @@ class Trainer:
 
     def plot(self) -> Path | None:
         """Writes ``learning_curve.png`` (completion per task and mean against episodes)."""
+        self._plotted_at = time.monotonic()
         if self.run_dir is None:
             return None
         title = f"{self.cfg.agent.name} agent, {self.cfg.env.name} world"
