@@ -57,12 +57,13 @@ def _train_and_check(
 ):
     threads = torch.get_num_threads()
     try:
-        _train(cfg, random_below, every_task, min_mean, factor)
+        _train(cfg, random_below, every_task, min_mean, factor,
+               limit=cfg["collector"]["max_minutes"] + 0.4)  # fmt: skip
     finally:
         torch.set_num_threads(threads)  # the trainer set 1
 
 
-def _train(cfg, random_below, every_task, min_mean, factor):
+def _train(cfg, random_below, every_task, min_mean, factor, limit):
     trainer = Trainer(cfg)
     random_policy = trainer.evaluate()  # the untrained subpolicies act (almost) uniformly
     start = time.perf_counter()
@@ -71,7 +72,7 @@ def _train(cfg, random_below, every_task, min_mean, factor):
     trained = trainer.evaluate()
     print(f"random {random_policy.tolist()} -> trained {trained.tolist()} "
           f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
-    assert minutes < 2
+    assert minutes < limit
     assert float(random_policy.mean()) < random_below
     assert float(trained.mean()) > max(min_mean, factor * float(random_policy.mean()))
     if every_task:
@@ -89,8 +90,11 @@ def test_the_joint_baseline_learns_too():
 
 def test_the_q_automaton_learns_too():
     """Q-learning from a replay buffer over (state, symbol): the length-2 tasks in 80 updates."""
+    # its 80 updates took 1.3 min on the development machine and 2.2 min on a slower one of the
+    # same class: the time cap is the updates' bound's safety net, not the bar
+    collector = {"frames_per_batch": 8192, "max_updates": 80, "max_minutes": 2.6}
     cfg = learning_cfg(agent={"name": "q_automaton", "first_layer": "sparse", "eps_frames": 300_000},
-                       optim={"name": "adam", "lr": 1e-3})  # fmt: skip
+                       optim={"name": "adam", "lr": 1e-3}, collector=collector)  # fmt: skip
     _train_and_check(cfg)  # the untrained greedy policy (eval epsilon 0.05) finishes nothing
 
 
