@@ -89,15 +89,6 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
     t.wrap(trainer.loss.value_estimator, "forward", "value estimation")
     t.wrap(trainer.loss, "forward", "loss forward")
     t.wrap(trainer.optim, "step", "optimizer")
-    backward = torch.autograd.backward
-
-    def timed_backward(*args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return backward(*args, **kwargs)
-        finally:
-            t.total["loss backward"] += time.perf_counter() - start
-
     update = trainer._update
 
     def timed_update(batch):
@@ -110,17 +101,9 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
             t.phase = "collect"
 
     trainer._update = timed_update
-    log_scalars = loop.log_scalars
-
-    def timed_log(*args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return log_scalars(*args, **kwargs)
-        finally:
-            t.total["logging"] += time.perf_counter() - start
-
-    loop.log_scalars = timed_log
-    torch.autograd.backward = timed_backward
+    backward, log_scalars = torch.autograd.backward, loop.log_scalars
+    t.wrap(torch.autograd, "backward", "loss backward")  # Tensor.backward calls it
+    t.wrap(loop, "log_scalars", "logging")
     try:
         start = time.perf_counter()
         trainer.train()
