@@ -117,14 +117,23 @@ class CurriculumSampler:
         return w / w.sum()
 
     def record(self, task: torch.Tensor, reward: torch.Tensor) -> None:
-        """Adds finished episodes (task indices and their total rewards)."""
-        for t, r in zip(task.reshape(-1).tolist(), reward.reshape(-1).tolist()):
-            if not 0 <= t < self.n_tasks:
-                raise ValueError(f"task {t} outside 0..{self.n_tasks - 1}")
-            self.history[t, self.count[t] % self.window] = float(r)
-            self.count[t] += 1
-            self.period_sum[t] += float(r)
-            self.period_count[t] += 1
+        """Adds finished episodes (task indices and their total rewards, in episode order)."""
+        task, reward = task.reshape(-1).long(), reward.reshape(-1).float()
+        if task.numel() != reward.numel():
+            raise ValueError(f"{task.numel()} tasks and {reward.numel()} rewards differ")
+        if task.numel() and (task.min() < 0 or task.max() >= self.n_tasks):
+            bad = task[(task < 0) | (task >= self.n_tasks)][0].item()
+            raise ValueError(f"task {bad} outside 0..{self.n_tasks - 1}")
+        counts = torch.bincount(task, minlength=self.n_tasks)
+        for t in counts.nonzero().reshape(-1).tolist():  # a loop over tasks, not episodes
+            r = reward[task == t]
+            n = r.numel()
+            keep = min(n, self.window)  # a ring buffer keeps a task's last `window` episodes
+            pos = (int(self.count[t]) + n - keep + torch.arange(keep)) % self.window
+            self.history[t, pos] = r[n - keep :]
+            self.period_sum[t] += r.sum()
+        self.count += counts
+        self.period_count += counts
         self.episodes += task.numel()
         if self.period is None:
             self._maybe_advance()

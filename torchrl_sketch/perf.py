@@ -6,7 +6,7 @@ import ctypes
 import ctypes.util
 import sys
 
-__all__ = ["tune_malloc"]
+__all__ = ["tune_malloc", "run_split"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -37,3 +37,30 @@ def tune_malloc(mmap_threshold: int = 1 << 30, trim_threshold: int = 1 << 32) ->
     except (OSError, AttributeError):
         return False
     return bool(ok)
+
+
+_pool = None
+_pool_pid: int | None = None
+
+
+def run_split(kernel, n: int, min_chunk: int, *args) -> None:
+    """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per torch intra-op thread
+    (at least ``min_chunk`` each), on a small thread pool; the kernels release the GIL. The
+    calling thread takes the first chunk."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    import torch
+
+    global _pool, _pool_pid
+    k = max(1, min(torch.get_num_threads(), n // max(1, min_chunk)))
+    if k == 1:
+        kernel(0, n, *args)
+        return
+    bounds = [n * i // k for i in range(k + 1)]
+    if _pool is None or _pool_pid != os.getpid() or _pool._max_workers < k - 1:
+        _pool, _pool_pid = ThreadPoolExecutor(k - 1, "torchrl-sketch"), os.getpid()
+    futures = [_pool.submit(kernel, bounds[i], bounds[i + 1], *args) for i in range(1, k)]
+    kernel(bounds[0], bounds[1], *args)
+    for f in futures:
+        f.result()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import torch
 from tensordict import TensorDict
 
@@ -83,3 +85,34 @@ def test_period_mode_recomputes_every_period_from_its_episodes():
     assert again.updates == 9 and torch.equal(again.probs(), cur.probs())
     with pytest.raises(ValueError, match="period=0"):
         CurriculumSampler([1, 2], period=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    calls=st.lists(
+        st.lists(st.tuples(st.integers(0, 2), st.sampled_from([0.0, 0.5, 1.0])), max_size=25),
+        min_size=1, max_size=6,
+    ),
+    period=st.sampled_from([None, 2]),
+)  # fmt: skip
+def test_record_equals_one_episode_at_a_time(calls, period):
+    """A batch of episodes is recorded as if they came one by one, in order (ring buffer,
+    counts, period sums, the length bound's advance)."""
+    fast = CurriculumSampler([1, 1, 2], r_good=0.5, window=4, min_episodes=2, period=period)
+    slow = CurriculumSampler([1, 1, 2], r_good=0.5, window=4, min_episodes=2, period=period)
+    for episodes in calls:
+        task = torch.tensor([t for t, _ in episodes], dtype=torch.long)
+        reward = torch.tensor([r for _, r in episodes])
+        fast.record(task, reward)
+        for t, r in episodes:  # the reference: one episode at a time, then one advance check
+            slow.history[t, slow.count[t] % slow.window] = r
+            slow.count[t] += 1
+            slow.period_sum[t] += r
+            slow.period_count[t] += 1
+        slow.episodes += len(episodes)
+        if period is None:
+            slow._maybe_advance()
+        fast.step(), slow.step()
+        for key in ("history", "count", "period_sum", "period_count", "period_rate"):
+            assert torch.equal(getattr(fast, key), getattr(slow, key)), key
+        assert (fast.l_max, fast.episodes) == (slow.l_max, slow.episodes)

@@ -93,11 +93,9 @@ class SubpolicyStack(RoutedStack):
             return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
             index, value = features
-            pre = embedding_sum(index, value, self.w1.view(-1, self.hidden), sym * self.in_dim)
-            h = torch.relu(pre + self.b1[sym])
-            logits = grouped(
-                h, sym, self.n_symbols, lambda hs, s: torch.addmm(self.b2[s], hs, self.w2[s])
-            )
+            w1 = self.w1.view(-1, self.hidden)
+            h = torch.relu(embedding_sum(index, value, w1, sym * self.in_dim, self.b1, sym))
+            logits = self._all_heads(h, sym)
         else:
             x = features[0].reshape(-1, self.in_dim).float()
 
@@ -107,6 +105,15 @@ class SubpolicyStack(RoutedStack):
 
             logits = grouped(x, sym, self.n_symbols, mlp)
         return logits.view(*batch, self.n_actions)
+
+    def _all_heads(self, h: torch.Tensor, sym: torch.Tensor) -> torch.Tensor:
+        """Every symbol's output layer on every row (one matmul), then each row's own: cheaper
+        than a product per symbol present and its sort, in both directions (the rows of
+        other symbols get no gradient from the gather)."""
+        n, s, a = h.shape[0], self.n_symbols, self.n_actions
+        w2 = self.w2.permute(1, 0, 2).reshape(self.hidden, s * a)
+        every = torch.addmm(self.b2.reshape(s * a), h, w2).view(n, s, a)
+        return every.gather(1, sym.view(n, 1, 1).expand(n, 1, a)).view(n, a)
 
 
 class SketchPolicy(SymbolRouted, TensorDictModule):

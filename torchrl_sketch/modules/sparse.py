@@ -4,10 +4,15 @@ The crafting world's 1024 features hold about 30 non-zeros per row. With ``emit_
 world writes them itself, as ``"observation_index"`` (long ``(N, W)``: the columns of a row's
 non-zeros, ascending, then padding with column 0) and ``"observation_value"`` (float ``(N,
 W)``: their values, 0 for padding). A linear layer over the dense row is then a sum of ``W``
-weight rows, each scaled by its value (``embedding_bag``): the same function at a fraction of
-the cost, and padding adds exactly zero. Without gradients (collection, value targets) the
-padded rows go to ``embedding_bag`` as they are; with gradients the padding is dropped first,
-since the backward pass sorts every entry it is given (about four times fewer here).
+weight rows, each scaled by its value: the same function at a fraction of the cost, and
+padding adds exactly zero.
+
+:func:`embedding_sum` computes it with two compiled kernels (numba) that skip the padding: the
+forward pass sums each row's weight rows (rows split over the torch threads), the backward pass
+adds each entry's scaled output gradient into its weight row, on one thread.
+``embedding_bag``'s own backward sorts every entry
+first and costs about three times more. Without numba, or where the values need a gradient,
+``embedding_bag`` does the work.
 """
 
 from __future__ import annotations
@@ -15,12 +20,25 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-__all__ = ["FEATURE_KEYS", "feature_keys", "embedding_sum", "sparse_dot"]
+from torchrl_sketch.perf import run_split
+
+try:  # numba is a dependency; embedding_bag covers its absence
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba is missing
+    numba = None
+    HAVE_NUMBA = False
+
+__all__ = ["FEATURE_KEYS", "feature_keys", "embedding_sum", "sparse_dot", "HAVE_NUMBA"]
 
 FEATURE_KEYS = {
     "dense": ("observation",),
     "sparse": ("observation_index", "observation_value"),
 }
+
+# below this many rows a chunk of the forward pass costs more to hand out than it saves
+_MIN_ROWS = 512
 
 
 def feature_keys(sparse: bool) -> tuple[str, ...]:
@@ -38,33 +56,114 @@ def _rows(index: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch
     return index.reshape(-1, w).long(), value.reshape(-1, w).float()
 
 
+if HAVE_NUMBA:
+
+    # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
+    # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower)
+    @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
+    def _sum_rows(lo, hi, index, value, offset, table, bias, bias_index, out):
+        # out[r] = bias[bias_index[r]] + sum_w value[r, w] * table[offset[r] + index[r, w]]
+        h = table.shape[1]
+        for r in range(lo, hi):
+            o = out[r, :]
+            o[:] = bias[bias_index[r], :]
+            base = offset[r]
+            for k in range(index.shape[1]):
+                v = value[r, k]
+                if v != 0.0:
+                    t = table[base + index[r, k], :]
+                    for c in range(h):
+                        o[c] += v * t[c]
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
+    def _scatter_rows(c0, c1, index, value, offset, grad, bias_index, out, out_bias):
+        # out[offset[r] + index[r, w]] += value[r, w] * grad[r]; out_bias[bias_index[r]] += grad[r]
+        w = c1 - c0
+        for r in range(index.shape[0]):
+            g = grad[r, c0:c1]
+            ob = out_bias[bias_index[r], c0:c1]
+            for c in range(w):
+                ob[c] += g[c]
+            base = offset[r]
+            for k in range(index.shape[1]):
+                v = value[r, k]
+                if v != 0.0:
+                    o = out[base + index[r, k], c0:c1]
+                    for c in range(w):
+                        o[c] += v * g[c]
+
+
+class _EmbeddingSum(torch.autograd.Function):
+    """``out[n] = bias[bias_index[n]] + sum_w value[n, w] * table[offset[n] + index[n, w]]``;
+    gradients for ``table`` and ``bias``."""
+
+    @staticmethod
+    def forward(ctx, table, bias, index, value, offset, bias_index):
+        out = table.new_empty(index.shape[0], table.shape[1])
+        t, b = table.detach().contiguous(), bias.detach().contiguous()
+        run_split(_sum_rows, index.shape[0], _MIN_ROWS, index.numpy(), value.numpy(),
+                  offset.numpy(), t.numpy(), b.numpy(), bias_index.numpy(), out.numpy())  # fmt: skip
+        ctx.save_for_backward(index, value, offset, bias_index)
+        ctx.rows, ctx.bias_rows = table.shape[0], bias.shape[0]
+        return out
+
+    @staticmethod
+    def backward(ctx, grad):
+        index, value, offset, bias_index = ctx.saved_tensors
+        grad = grad.contiguous()
+        out = grad.new_zeros(ctx.rows, grad.shape[1])
+        out_bias = grad.new_zeros(ctx.bias_rows, grad.shape[1])
+        # one thread: splitting the columns (or the rows) over two threads measured slower
+        # or barely faster on two cores (docs/experiments.md)
+        _scatter_rows(0, grad.shape[1], index.numpy(), value.numpy(), offset.numpy(),
+                      grad.numpy(), bias_index.numpy(), out.numpy(), out_bias.numpy())  # fmt: skip
+        return out, out_bias, None, None, None, None
+
+
 def embedding_sum(
-    index: torch.Tensor, value: torch.Tensor, table: torch.Tensor, offset: torch.Tensor | None
+    index: torch.Tensor,
+    value: torch.Tensor,
+    table: torch.Tensor,
+    offset: torch.Tensor | None,
+    bias: torch.Tensor | None = None,
+    bias_index: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """``out[n] = sum_w value[n, w] * table[offset[n] + index[n, w]]``, ``(N, table width)``.
+    """``out[n] = bias[bias_index[n]] + sum_w value[n, w] * table[offset[n] + index[n, w]]``,
+    ``(N, table width)``.
 
     ``offset`` (long ``(N,)``, or None for 0) selects each row's block of ``table``: a routed
-    stack passes ``symbol * in_dim`` to read its symbol's weights.
+    stack passes ``symbol * in_dim`` to read its symbol's weights. ``bias`` (``(B, width)``,
+    or None for none) is added by row ``bias_index`` (long ``(N,)``, or None for 0): a routed
+    stack passes its stacked biases and the symbols.
     """
     index, value = _rows(index, value)
+    n = index.shape[0]
+    fast = (
+        HAVE_NUMBA
+        and table.device.type == "cpu"
+        and table.dtype == torch.float32
+        and not value.requires_grad
+        and (bias is None or bias.dtype == torch.float32)
+    )
+    if fast:
+        off = index.new_zeros(n) if offset is None else offset.reshape(-1).long()
+        b = table.new_zeros(1, table.shape[1]) if bias is None else bias.reshape(-1, table.shape[1])
+        bi = index.new_zeros(n) if bias_index is None else bias_index.reshape(-1).long()
+        return _EmbeddingSum.apply(table, b, index.contiguous(), value.contiguous(),
+                                   off.contiguous(), bi.contiguous())  # fmt: skip
     if offset is not None:
         index = index + offset.reshape(-1, 1)
     if not (torch.is_grad_enabled() and table.requires_grad):
-        return nn.functional.embedding_bag(index, table, mode="sum", per_sample_weights=value)
-    flat, flat_value, offsets = _drop_padding(index, value)
-    return nn.functional.embedding_bag(
-        flat, table, offsets, mode="sum", per_sample_weights=flat_value
-    )
-
-
-def _drop_padding(
-    index: torch.Tensor, value: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The entries of non-zero value, row by row in their order, and each row's first entry."""
-    keep = value != 0
-    counts = keep.sum(1)
-    offsets = torch.cumsum(counts, 0) - counts
-    return index[keep], value[keep], offsets
+        out = nn.functional.embedding_bag(index, table, mode="sum", per_sample_weights=value)
+    else:  # embedding_bag's backward sorts every entry it is given: drop the padding
+        keep = value != 0
+        counts = keep.sum(1)
+        out = nn.functional.embedding_bag(index[keep], table, torch.cumsum(counts, 0) - counts,
+                                          mode="sum", per_sample_weights=value[keep])  # fmt: skip
+    if bias is None:
+        return out
+    bias = bias.reshape(-1, table.shape[1])
+    return out + (bias[0] if bias_index is None else bias[bias_index.reshape(-1).long()])
 
 
 class _SparseDot(torch.autograd.Function):

@@ -1,0 +1,66 @@
+"""The compiled sparse first layer against ``embedding_bag``: values, gradients, padding, threads."""
+
+import pytest
+import torch
+from torch import nn
+
+from torchrl_sketch.modules import sparse
+from torchrl_sketch.modules.sparse import HAVE_NUMBA, embedding_sum
+
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled kernels need numba")
+
+
+def _batch(n=700, w=20, d=50, s=3, h=16, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    nnz = torch.randint(0, w + 1, (n, 1), generator=g)  # some rows all padding, some full
+    value = torch.where(torch.arange(w) < nnz, torch.rand(n, w, generator=g) + 0.5, 0.0)
+    index = torch.where(value != 0, torch.randint(0, d, (n, w), generator=g), 0)
+    sym = torch.randint(0, s, (n,), generator=g)
+    table = torch.randn(s * d, h, generator=g, requires_grad=True)
+    bias = torch.randn(s, h, generator=g, requires_grad=True)
+    return index, value, sym, table, bias, torch.randn(n, h, generator=g)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_kernels_equal_embedding_bag_forward_and_backward(threads):
+    index, value, sym, table, bias, grad = _batch()
+    d = table.shape[0] // bias.shape[0]
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        out = embedding_sum(index, value, table, sym * d, bias, sym)
+        out.backward(grad)
+    finally:
+        torch.set_num_threads(old)
+    t2, b2 = table.detach().clone().requires_grad_(), bias.detach().clone().requires_grad_()
+    ref = nn.functional.embedding_bag(index + (sym * d)[:, None], t2, mode="sum",
+                                      per_sample_weights=value) + b2[sym]  # fmt: skip
+    ref.backward(grad)
+    assert torch.allclose(out, ref, atol=1e-5)
+    assert torch.allclose(table.grad, t2.grad, atol=1e-4)
+    assert torch.allclose(bias.grad, b2.grad, atol=1e-4)
+    # a zero value adds exactly nothing, wherever it stands: padding is free
+    wide = torch.cat([index, torch.zeros_like(index)], 1), torch.cat([value, torch.zeros_like(value)], 1)
+    with torch.no_grad():
+        assert torch.equal(embedding_sum(*wide, table, sym * d, bias, sym), out.detach())
+
+
+def test_without_offset_or_bias_and_the_fallback_agree(monkeypatch):
+    index, value, _, table, _, grad = _batch(s=1)
+    out = embedding_sum(index, value, table, None)
+    out.backward(grad)
+    fast_grad = table.grad.clone()
+    table.grad = None
+    monkeypatch.setattr(sparse, "HAVE_NUMBA", False)  # embedding_bag does the work
+    slow = embedding_sum(index, value, table, None)
+    slow.backward(grad)
+    assert torch.allclose(out, slow, atol=1e-5)
+    assert torch.allclose(fast_grad, table.grad, atol=1e-4)
+
+
+def test_values_that_need_a_gradient_take_embedding_bag():
+    index, value, sym, table, bias, grad = _batch()
+    value.requires_grad_(True)
+    out = embedding_sum(index, value, table, sym * 50, bias, sym)
+    out.backward(grad)
+    assert value.grad is not None and value.grad.abs().sum() > 0
