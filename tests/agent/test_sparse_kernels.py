@@ -40,7 +40,10 @@ def test_kernels_equal_embedding_bag_forward_and_backward(threads):
     assert torch.allclose(table.grad, t2.grad, atol=1e-4)
     assert torch.allclose(bias.grad, b2.grad, atol=1e-4)
     # a zero value adds exactly nothing, wherever it stands: padding is free
-    wide = torch.cat([index, torch.zeros_like(index)], 1), torch.cat([value, torch.zeros_like(value)], 1)
+    wide = (
+        torch.cat([index, torch.zeros_like(index)], 1),
+        torch.cat([value, torch.zeros_like(value)], 1),
+    )
     with torch.no_grad():
         assert torch.equal(embedding_sum(*wide, table, sym * d, bias, sym), out.detach())
 

@@ -57,7 +57,6 @@ def _rows(index: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch
 
 
 if HAVE_NUMBA:
-
     # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
     # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower)
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
