@@ -57,6 +57,14 @@ def _rows(index: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch
 
 
 if HAVE_NUMBA:
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _width(value, r):  # entries up to the row's last non-zero: the padding costs a scan
+        m = value.shape[1]
+        while m > 0 and value[r, m - 1] == 0.0:
+            m -= 1
+        return m
+
     # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
     # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower)
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
@@ -67,12 +75,11 @@ if HAVE_NUMBA:
             o = out[r, :]
             o[:] = bias[bias_index[r], :]
             base = offset[r]
-            for k in range(index.shape[1]):
-                v = value[r, k]
-                if v != 0.0:
-                    t = table[base + index[r, k], :]
-                    for c in range(h):
-                        o[c] += v * t[c]
+            for k in range(_width(value, r)):  # a zero inside adds 0 (a branch here
+                v = value[r, k]  # measured 2.5 times slower: the loop is not vectorized)
+                t = table[base + index[r, k], :]
+                for c in range(h):
+                    o[c] += v * t[c]
 
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
     def _scatter_rows(c0, c1, index, value, offset, grad, bias_index, out, out_bias):
@@ -84,12 +91,11 @@ if HAVE_NUMBA:
             for c in range(w):
                 ob[c] += g[c]
             base = offset[r]
-            for k in range(index.shape[1]):
+            for k in range(_width(value, r)):
                 v = value[r, k]
-                if v != 0.0:
-                    o = out[base + index[r, k], c0:c1]
-                    for c in range(w):
-                        o[c] += v * g[c]
+                o = out[base + index[r, k], c0:c1]
+                for c in range(w):
+                    o[c] += v * g[c]
 
 
 class _EmbeddingSum(torch.autograd.Function):

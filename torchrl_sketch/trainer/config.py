@@ -276,8 +276,9 @@ class CollectorConfig:
     """Batches and stopping rules (any of them ends training)."""
 
     frames_per_batch: int = 2000  # D transitions per update
-    # steps: slices of the running worlds (TorchRL's Collector) | episodes: whole episodes, one
-    # per world in lockstep, until D transitions (the authors' trainer; with loss.estimator=mc)
+    # steps: slices of the running worlds (into a reused buffer) | torchrl: the same slices
+    # through TorchRL's Collector | episodes: whole episodes, one per world in lockstep, until D
+    # transitions (the authors' trainer; with loss.estimator=mc)
     mode: str = "steps"
     max_updates: int | None = None
     max_frames: int | None = None
@@ -420,7 +421,7 @@ def check_modes(cfg) -> None:
     """Refuses an unknown collector mode, estimator, gradient rescaling or initialisation, and
     a whole-episode collector without the Monte Carlo estimator (or the reverse)."""
     choices = {
-        "collector.mode": (cfg.collector.mode, ("steps", "episodes")),
+        "collector.mode": (cfg.collector.mode, ("steps", "torchrl", "episodes")),
         "loss.estimator": (cfg.loss.estimator, ("gae", "mc")),
         "optim.rescale": (cfg.optim.rescale, ("norm", "squared_norm")),
     }

@@ -130,9 +130,27 @@ class Trainer:
         self._plotted_at = -float("inf")  # when learning_curve.png was last drawn
         self.logger = make_logger(cfg.logger, self.run_dir)
         log_config(self.logger, cfg)
-        self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg)
+        self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg,
+                                        exclude=self._unread_entries())  # fmt: skip
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
+
+    def _unread_entries(self) -> tuple[str, ...]:
+        """The dense ``observation``, where no module of an on-policy agent reads it (the
+        sparse layers read the world's non-zeros): the collector need not store it."""
+        if (self.learner is not None or getattr(self.policy, "norm", None) is not None
+                or not hasattr(self.loss, "in_keys")):  # fmt: skip
+            return ()  # a replay learner keeps what it is given, a norm reads the observation,
+        reads = {*self.actor.in_keys, *self.loss.in_keys}  # a loss without in_keys may too
+        if self.critic is not None:
+            reads |= set(self.critic.in_keys)
+        reads |= set(getattr(self.loss, "minibatch_keys", ()))
+        dense = "observation" in self.env.observation_spec.keys()
+        return (
+            ("observation",)
+            if dense and not reads & {"observation", ("next", "observation")}
+            else ()
+        )
 
     def _start_from(self, c) -> None:
         if c.resume and c.init:

@@ -1,0 +1,60 @@
+"""The trainer's step collector: TorchRL's Collector's batches, fewer entries, one buffer."""
+
+import pytest
+import torch
+from torchrl.collectors import Collector
+from torchrl_sketch.envs import CraftEnv
+
+from torchrl_sketch import SketchEnv
+from torchrl_sketch.modules import SketchPolicy, make_actor
+from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer.steps import StepCollector
+
+
+def _setup(seed=0, n=6):
+    env = SketchEnv(CraftEnv(batch_size=[n], seed=seed, emit_index=True), max_steps=12)
+    torch.manual_seed(seed)
+    actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, first_layer="sparse"))
+    return env, actor
+
+
+def test_same_batches_as_torchrl_collector_without_the_excluded_entries():
+    env_a, actor_a = _setup()
+    env_b, actor_b = _setup()
+    theirs = Collector(env_a, actor_a, frames_per_batch=30, total_frames=-1,
+                       auto_register_policy_transforms=False)  # fmt: skip
+    ours = StepCollector(env_b, actor_b, frames_per_batch=30, exclude=["observation"])
+    torch.manual_seed(1)
+    a = [b.clone() for _, b in zip(range(3), theirs)]  # episodes run across batches
+    torch.manual_seed(1)
+    b = [x.clone() for _, x in zip(range(3), ours)]
+    theirs.shutdown()
+    for x, y in zip(a, b):
+        assert y.shape == x.shape == (6, 5)
+        assert "observation" not in y.keys() and ("next", "observation") not in y.keys(True)
+        keys = set(y.keys(True, True))
+        assert {"action", "observation_index", ("next", "reward"), ("next", "done")} <= keys
+        for k in keys:
+            assert torch.equal(x.get(k), y.get(k)), k
+    assert bool(torch.cat([x["next", "done"] for x in b]).any())  # resets happened inside
+
+
+def test_the_buffer_is_reused_and_bad_sizes_are_refused():
+    env, actor = _setup()
+    c = StepCollector(env, actor, frames_per_batch=12)
+    it = iter(c)
+    first = next(it)
+    assert next(it) is first  # the next batch overwrites the buffer
+    with pytest.raises(ValueError, match="multiple of the env's 6 worlds"):
+        StepCollector(env, actor, frames_per_batch=10)
+
+
+def test_trainer_drops_the_dense_observation_only_where_nothing_reads_it():
+    sparse = Trainer({"env": {"n_envs": 4}, "collector": {"frames_per_batch": 8, "max_updates": 1},
+                      "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
+    assert sparse.collector.exclude == ["observation"]
+    dense = Trainer({"env": {"n_envs": 4}, "agent": {"first_layer": "dense"},
+                     "collector": {"frames_per_batch": 8, "max_updates": 1},
+                     "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
+    assert dense.collector.exclude == []
+    assert sparse.train()["updates"] == dense.train()["updates"] == 1

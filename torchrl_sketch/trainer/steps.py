@@ -1,0 +1,113 @@
+"""Slices of the running worlds into one reused buffer: the trainer's default collector.
+
+:class:`StepCollector` yields what TorchRL's ``Collector`` yields for a batched env with
+``frames_per_batch = n_envs * T``: a ``(n_envs, T)`` TensorDict of the steps of every world,
+each step's ``"next"`` entries beside its root ones, the worlds carried on between batches (an
+episode cut at a batch's end goes on in the next one). It does less per step: the policy and
+``step_and_maybe_reset`` are called directly, each step's entries are copied into a buffer
+allocated once, and entries nobody reads (``exclude``, e.g. the dense crafting observation
+when the agent reads its non-zeros) are never stored. The yielded batch is that buffer: the
+next batch overwrites it (clone it to keep it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+__all__ = ["StepCollector"]
+
+
+class StepCollector:
+    """``T = frames_per_batch / n_envs`` steps of every world per batch, into a reused buffer.
+
+    Args:
+        env: a batched env with one batch dimension (a sketch env, or any TorchRL env with
+            ``step_and_maybe_reset``).
+        policy: the actor, called under ``torch.no_grad`` on each step's root entries.
+        frames_per_batch: transitions per batch, a multiple of ``n_envs``.
+        exclude: entries not to store (root keys; their ``"next"`` twins are dropped too).
+        exploration_type: the policy's interaction mode (sampling, as TorchRL's ``Collector``).
+
+    Examples:
+        >>> from torchrl_sketch import SketchEnv
+        >>> from torchrl_sketch.envs import CraftEnv
+        >>> from torchrl_sketch.modules import SketchPolicy, make_actor
+        >>> env = SketchEnv(CraftEnv(batch_size=[4], seed=0))
+        >>> actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions))
+        >>> batch = next(iter(StepCollector(env, actor, frames_per_batch=20)))
+        >>> batch.shape, batch["next", "reward"].shape
+        (torch.Size([4, 5]), torch.Size([4, 5, 1]))
+    """
+
+    def __init__(
+        self,
+        env: EnvBase,
+        policy: TensorDictModuleBase,
+        frames_per_batch: int,
+        exclude: Iterable[NestedKey] = (),
+        exploration_type: ExplorationType = ExplorationType.RANDOM,
+    ) -> None:
+        if len(env.batch_size) != 1:
+            raise ValueError(
+                f"StepCollector needs an env with one batch dimension, got batch_size "
+                f"{tuple(env.batch_size)}"
+            )
+        self.n_envs = int(env.batch_size[0])
+        if int(frames_per_batch) < 1 or int(frames_per_batch) % self.n_envs:
+            raise ValueError(
+                f"frames_per_batch={frames_per_batch} must be a positive multiple of the env's "
+                f"{self.n_envs} worlds"
+            )
+        self.env, self.policy = env, policy
+        self.frames_per_batch = int(frames_per_batch)
+        self.steps = self.frames_per_batch // self.n_envs
+        self.exclude = [k if isinstance(k, str) else tuple(k) for k in exclude]
+        self.exploration_type = exploration_type
+        self._buffer: TensorDictBase | None = None
+        self._pairs: list[tuple[NestedKey, list[torch.Tensor]]] = []
+        self.reset()  # as TorchRL's Collector: the worlds start when the collector is built
+
+    # ------------------------------------------------------------------ TorchRL collector API
+    def reset(self, **kwargs) -> TensorDictBase:
+        """Resets the env (``reset(restore=env_state)`` resumes a checkpoint's worlds); the next
+        batch starts from there."""
+        self._td = self.env.reset(**kwargs)
+        return self._td
+
+    def shutdown(self) -> None:
+        """Nothing to release (single process)."""
+
+    def __iter__(self) -> Iterator[TensorDictBase]:
+        while True:
+            yield self.next_batch()
+
+    # ------------------------------------------------------------------ collection
+    def _allocate(self, step: TensorDictBase) -> None:
+        drop = set(self.exclude) | {("next", k) if isinstance(k, str) else ("next", *k)
+                                    for k in self.exclude}  # fmt: skip
+        keys = [k for k in step.keys(True, True) if k not in drop]
+        kept = step.select(*keys)
+        self._buffer = buf = kept.unsqueeze(1).expand(self.n_envs, self.steps).clone()
+        # per key, one view per time step: the per-step copy is a list of copy_ calls
+        self._pairs = [(k, list(buf.get(k).unbind(1))) for k in keys]
+
+    @torch.no_grad()
+    def next_batch(self) -> TensorDictBase:
+        """The next ``T`` steps of every world, as a ``(n_envs, T)`` TensorDict (the buffer)."""
+        td = self._td
+        with set_exploration_type(self.exploration_type):
+            for t in range(self.steps):
+                out, td = self.env.step_and_maybe_reset(self.policy(td))
+                if self._buffer is None:
+                    self._allocate(out)
+                for key, views in self._pairs:
+                    views[t].copy_(out.get(key))
+        self._td = td
+        return self._buffer
