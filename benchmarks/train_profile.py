@@ -86,7 +86,8 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
     t.wrap(trainer.actor, "forward", {"collect": "policy (collection)", "update": "loss actor",
                                       "eval": "evaluation policy"})  # fmt: skip
     t.wrap(trainer.curriculum, "update", "curriculum")
-    t.wrap(trainer.loss.value_estimator, "forward", "value estimation")
+    t.wrap(trainer.loss.value_estimator, "forward", "value estimation")  # where no shared values
+    t.wrap(trainer, "_estimate_with_shared_values", "value estimation")
     t.wrap(trainer.loss, "forward", "loss forward")
     t.wrap(trainer.optim, "step", "optimizer")
     update = trainer._update

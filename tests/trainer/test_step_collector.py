@@ -58,3 +58,19 @@ def test_trainer_drops_the_dense_observation_only_where_nothing_reads_it():
                      "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
     assert dense.collector.exclude == []
     assert sparse.train()["updates"] == dense.train()["updates"] == 1
+
+
+def test_shared_values_give_the_estimators_advantages():
+    """One critic call per state (next values from the next root where the world went on)
+    gives the advantages and targets of the estimator that calls the critic on every state."""
+    trainer = Trainer({"env": {"n_envs": 6, "max_steps": 10},
+                       "collector": {"frames_per_batch": 180, "max_updates": 1},
+                       "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
+    batch = next(iter(trainer.collector)).clone()
+    assert bool(batch["next", "done"][:, :-1].any())  # episodes end inside the batch
+    theirs = batch.clone()
+    with torch.no_grad():
+        assert trainer._estimate_with_shared_values(batch)
+        trainer.loss.value_estimator(theirs)
+    for key in ("advantage", "value_target", "state_value", ("next", "state_value")):
+        assert torch.allclose(batch.get(key), theirs.get(key), atol=1e-6), key

@@ -114,8 +114,10 @@ class SketchActorCriticLoss(LossModule):
 
     # ------------------------------------------------------------------ keys & estimator
     def _forward_value_estimator_keys(self, **kwargs) -> None:
-        if self._value_estimator is not None:
-            self._value_estimator.set_keys(
+        for est in (self._value_estimator, getattr(self, "given_values_estimator", None)):
+            if est is None:
+                continue
+            est.set_keys(
                 advantage=self.tensor_keys.advantage,
                 value_target=self.tensor_keys.value_target,
                 value=self.tensor_keys.value,
@@ -154,6 +156,7 @@ class SketchActorCriticLoss(LossModule):
             hp = {"deactivate_vmap": True, "num_chunks": 1, **hyperparams}
             hp.pop("differentiable", None)
             self._value_estimator = MonteCarloAdvantage(value_network=self.critic_network, **hp)
+            self.given_values_estimator = None
             self.value_type = MonteCarloAdvantage
             self._forward_value_estimator_keys()
             return self
@@ -173,6 +176,8 @@ class SketchActorCriticLoss(LossModule):
         hp.update(hyperparams)
         hp.pop("differentiable", None)
         self._value_estimator = _ESTIMATORS[value_type](value_network=self.critic_network, **hp)
+        # the same estimator over values already in the batch (see Trainer's shared values)
+        self.given_values_estimator = _ESTIMATORS[value_type](value_network=None, **hp)
         self.value_type = value_type
         self._forward_value_estimator_keys()
         return self

@@ -199,8 +199,9 @@ class Trainer:
         if self.learner is not None:
             return {**self.learner.update(self, batch), "lr": lr}
         epochs, minibatches = self.cfg.loss.epochs, self.cfg.loss.minibatches
-        with torch.no_grad():
-            self.loss.value_estimator(batch)  # advantages over (envs, time), once per batch
+        with torch.no_grad():  # advantages over (envs, time), once per batch
+            if not self._estimate_with_shared_values(batch):
+                self.loss.value_estimator(batch)
         keys = self.loss.tensor_keys
         needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,
                   keys.advantage, keys.value_target, keys.sample_log_prob]  # fmt: skip
@@ -230,6 +231,28 @@ class Trainer:
         stats["grad_norm"] = float(grad_norm)
         stats["lr"] = self.optim.param_groups[0]["lr"]
         return stats
+
+    def _estimate_with_shared_values(self, batch: TensorDictBase) -> bool:
+        """The loss's estimator over a ``(worlds, time)`` batch with one critic call per state:
+        where a world went on, a step's next state is the next step's root state, so its value
+        is taken from there; the critic reads the next states only where an episode ended or
+        the batch ends. False (nothing done) where that does not apply."""
+        est = getattr(self.loss, "given_values_estimator", None)
+        if est is None or self.critic is None or self.episodic or batch.ndim != 2:
+            return False
+        keys, vkey = self.critic.in_keys, self.loss.tensor_keys.value
+        n, t = batch.shape
+        value = self.critic(batch.select(*keys).reshape(-1)).get(vkey).reshape(n, t, -1)
+        nxt = batch.get("next")
+        cut = nxt.get("done").reshape(n, t).clone()
+        cut[:, -1] = True
+        next_value = torch.empty_like(value)
+        next_value[:, :-1] = value[:, 1:]
+        next_value[cut] = self.critic(nxt.select(*keys)[cut]).get(vkey)
+        batch.set(vkey, value)
+        nxt.set(vkey, next_value)
+        est(batch)
+        return True
 
     # ------------------------------------------------------------------ main loop
     def _done(self) -> bool:
