@@ -31,7 +31,7 @@ def test_training_runs_on_every_device_here(device, agent, tmp_path):
     summary = t.train()
     assert summary["updates"] == 2 and 0.0 <= summary["completion"] <= 1.0
     batch = next(iter(t.collector))
-    assert batch["observation"].device == dev and batch["action"].device == dev
+    assert "action" in batch.keys() and all(v.device == dev for v in batch.values(True, True))
     resumed = Trainer(cfg(device, agent, checkpoint={"resume": str(tmp_path / "checkpoint.pt")}))
     assert resumed.updates == 2
     for a, b in zip(t.params, resumed.params):
