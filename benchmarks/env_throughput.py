@@ -21,11 +21,15 @@ import os
 import random
 import time
 
-import torch
-from torchrl_sketch.envs import CraftEnv
+os.environ.setdefault(
+    "OMP_WAIT_POLICY", "PASSIVE"
+)  # before torch loads (torchrl_sketch's __init__)
 
-from torchrl_sketch import SketchEnv
-from torchrl_sketch.perf import tune_malloc
+import torch  # noqa: E402
+from torchrl_sketch.envs import CraftEnv  # noqa: E402
+
+from torchrl_sketch import SketchEnv  # noqa: E402
+from torchrl_sketch.perf import tune_malloc  # noqa: E402
 
 
 def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32):
@@ -129,13 +133,37 @@ def headline_line(name: str, headline: float, ref: float) -> str:
     )
 
 
+def thread_table(seconds: float) -> None:
+    """Batch 4096 through ``step_and_maybe_reset`` on 1 and on 2 threads: float32 and uint8
+    observations, and uint8 with the emitted non-zeros (what the sparse agents read)."""
+    forms = {"float32": {"obs_dtype": torch.float32}, "uint8": {"obs_dtype": torch.uint8},
+             "uint8 + emit_index": {"obs_dtype": torch.uint8, "emit_index": True}}  # fmt: skip
+    old = torch.get_num_threads()
+    print("| batch 4096 | 1 thread | 2 threads | 2 / 1 |")
+    print("|---|---|---|---|")
+    try:
+        for name, kwargs in forms.items():
+            rates = []
+            for threads in (1, 2):
+                torch.set_num_threads(threads)
+                rates.append(loop_rate(CraftEnv(batch_size=[4096], seed=0, **kwargs), seconds))
+            print(f"| {name} | {rates[0]:,.0f} | {rates[1]:,.0f} | {rates[1] / rates[0]:.2f}x |")
+    finally:
+        torch.set_num_threads(old)
+
+
 def craft_main(args) -> None:
+    from torchrl_sketch.perf import machine_reference, reference_line
+
+    print(reference_line(machine_reference()))
     ref, headline = grid_world_table(args, "craft", make_craft, scalar_craft_rate)
     if headline is not None:
+        thread_table(args.seconds)
         u8 = loop_rate(make_craft(4096, False, torch.uint8), args.seconds)
         print(
             f"batch 4096 with obs_dtype=uint8 (same values, a quarter of the bytes): {u8:,.0f} steps/s"
         )
+        print(reference_line(machine_reference()))
         print(headline_line("craft", headline, ref))
 
 

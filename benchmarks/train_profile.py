@@ -11,7 +11,9 @@ amortised over ``eval.every`` updates. Each thread count runs in its own process
 Usage:
     python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [overrides ...]
 
-The last line reads ``train_profile: <N> env steps/s end to end with 1 thread, <M> with 2``.
+The machine's fill bandwidth and matmul rate, measured before and after the runs, are printed
+beside the table (machines of one class differ, and a busy neighbour slows every part). The
+last line reads ``train_profile: <N> env steps/s end to end with 1 thread, <M> with 2``.
 """
 
 from __future__ import annotations
@@ -161,6 +163,9 @@ def main(argv: list[str] | None = None) -> dict:
             + json.dumps(profile(args.updates, args.child, args.overrides, args.eval_every))
         )
         return {}
+    from torchrl_sketch.perf import machine_reference, reference_line
+
+    before = machine_reference()
     results = []
     for n in [int(x) for x in args.threads.split(",")]:
         cmd = [sys.executable, __file__, "--child", str(n), "--updates", str(args.updates),
@@ -184,10 +189,13 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{r['threads']} thread(s): {r['frames']:,} env steps in {r['wall']:.1f} s, "
               f"{r['frames'] / r['wall']:,.0f} env steps/s end to end (evaluation: "
               f"{r['evaluation']:.1f} s each, every {r['eval_every']} updates)")  # fmt: skip
+    after = machine_reference()
+    print("before the runs, " + reference_line(before))
+    print("after the runs,  " + reference_line(after))
     rates = [f"{r['frames'] / r['wall']:,.0f}" for r in results]
     print("train_profile: " + ", ".join(f"{rate} env steps/s end to end with {r['threads']} "
                                         f"thread(s)" for rate, r in zip(rates, results)))  # fmt: skip
-    return {"results": results}
+    return {"results": results, "machine": [before, after]}
 
 
 if __name__ == "__main__":

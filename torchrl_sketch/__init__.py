@@ -15,9 +15,19 @@ Layers, each a sub-package:
   (``gymnasium.make("torchrl_sketch/Craft-v0")``) and a batched ``VectorEnv``.
 """
 
-from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld, load_craft_rules
-from torchrl_sketch.gymnasium_env import SketchGymEnv, SketchVectorEnv, register_envs
-from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
+import os as _os
+import sys as _sys
+
+# torch's OpenMP threads spin after each parallel op by default and take the second core from
+# the worlds' and the sparse layers' own kernel threads; waiting passively makes two threads
+# pay (docs/experiments.md). libgomp reads this when torch loads: set only if torch is not
+# loaded yet, never over the user's own setting.
+if "torch" not in _sys.modules:
+    _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from torchrl_sketch.envs import CliffEnv, CraftEnv, MazeEnv, TaskWorld, load_craft_rules  # noqa: E402
+from torchrl_sketch.gymnasium_env import SketchGymEnv, SketchVectorEnv, register_envs  # noqa: E402
+from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv  # noqa: E402
 
 __all__ = [
     "CliffEnv",

@@ -6,7 +6,7 @@ import ctypes
 import ctypes.util
 import sys
 
-__all__ = ["tune_malloc", "run_split"]
+__all__ = ["tune_malloc", "run_split", "machine_reference", "reference_line"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -64,3 +64,41 @@ def run_split(kernel, n: int, min_chunk: int, *args) -> None:
     kernel(bounds[0], bounds[1], *args)
     for f in futures:
         f.result()
+
+
+def machine_reference(seconds: float = 0.3) -> dict[str, float]:
+    """What this machine does now, to read a benchmark's figures against: the fill bandwidth
+    of a 16 MiB ``zero_()`` (GB/s) with 1 and 2 torch threads, and a 512x512 float32 matmul's
+    GFLOP/s on 1 thread. Machines of one class differ, and a busy neighbour slows all three."""
+    import time
+
+    import torch
+
+    def rate(fn, work: float) -> float:
+        fn()
+        n, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            fn()
+            n += 1
+        return work * n / (time.perf_counter() - start)
+
+    old = torch.get_num_threads()
+    buf = torch.empty(4 << 20)  # 16 MiB of float32
+    a, b = torch.randn(512, 512), torch.randn(512, 512)
+    out = {}
+    try:
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            out[f"fill_gbps_{threads}t"] = rate(buf.zero_, buf.numel() * 4 / 1e9)
+        torch.set_num_threads(1)
+        out["matmul_gflops_1t"] = rate(lambda: torch.mm(a, b), 2 * 512**3 / 1e9)
+    finally:
+        torch.set_num_threads(old)
+    return out
+
+
+def reference_line(ref: dict[str, float]) -> str:
+    """:func:`machine_reference` in one line."""
+    return (f"machine now: 16 MiB fill {ref['fill_gbps_1t']:.1f} GB/s on 1 thread, "
+            f"{ref['fill_gbps_2t']:.1f} on 2; 512x512 matmul {ref['matmul_gflops_1t']:.0f} "
+            "GFLOP/s on 1 thread")  # fmt: skip

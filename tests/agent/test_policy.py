@@ -62,3 +62,29 @@ def test_subpolicies_save_load_freeze(tmp_path):
         b.freeze("z")
     with pytest.raises(ValueError, match=r"holds no subpolicy for \['c'\]"):
         b.load_subpolicies(tmp_path / "subs.pt", ["c"])
+
+
+def test_categorical_actor_samples_the_logits_distribution_and_writes_the_parents_entries():
+    from torch.distributions import Categorical
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.modules import ProbabilisticActor
+
+    from torchrl_sketch.modules.policy import CategoricalActor, make_actor
+
+    policy = SketchPolicy(SYMBOLS, 12, 5, hidden=16)
+    actor = make_actor(policy)
+    assert isinstance(actor, CategoricalActor)
+    parent = ProbabilisticActor(policy, in_keys=["logits"], out_keys=["action"],
+                                distribution_class=Categorical, return_log_prob=True)  # fmt: skip
+    n = 40_000
+    td = TensorDict({"observation": torch.randn(n, 12), "symbol": torch.randint(0, 3, (n,))}, [n])
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        ours, theirs = actor(td.clone()), parent(td.clone())
+    assert set(ours.keys()) == set(theirs.keys())
+    dist = parent.get_dist(ours)
+    assert torch.allclose(ours["action_log_prob"], dist.log_prob(ours["action"]), atol=1e-5)
+    # the empirical action frequencies match the softmax, on average over the rows
+    freq = torch.bincount(ours["action"], minlength=5).float() / n
+    assert torch.allclose(freq, dist.probs.mean(0), atol=0.01)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(actor(td.clone())["action"], ours["logits"].argmax(-1))

@@ -12,15 +12,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torch.distributions import Categorical
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_sketch.modules.routed import RoutedStack, SymbolRouted, grouped
 from torchrl_sketch.modules.sparse import embedding_sum, feature_keys
 
-__all__ = ["SubpolicyStack", "SketchPolicy", "make_actor"]
+__all__ = ["SubpolicyStack", "SketchPolicy", "CategoricalActor", "make_actor"]
 
 
 class SubpolicyStack(RoutedStack):
@@ -164,12 +166,36 @@ class SketchPolicy(SymbolRouted, TensorDictModule):
         return self.module
 
 
+class CategoricalActor(ProbabilisticActor):
+    """A :class:`~torchrl.modules.ProbabilisticActor` over categorical ``logits`` that samples
+    without building the distribution object where actions are drawn (``RANDOM``
+    exploration): one uniform number per row against the cumulative softmax (inverse CDF),
+    and the log-probability gathered from the log-softmax. The same distribution and the same
+    entries as the parent's ``Categorical``; other exploration types and ``get_dist`` (the
+    losses) go through the parent."""
+
+    def forward(self, tensordict: TensorDictBase = None, tensordict_out=None, **kwargs):
+        if tensordict_out is not None or kwargs or exploration_type() != ExplorationType.RANDOM:
+            return super().forward(tensordict, tensordict_out, **kwargs)
+        td = self.module[0](tensordict)
+        logits = td.get("logits")
+        logp = logits.log_softmax(-1)
+        u = torch.rand(logits.shape[:-1] + (1,), device=logits.device, dtype=logp.dtype)
+        action = (logp.exp().cumsum(-1) < u).sum(-1).clamp_max_(logits.shape[-1] - 1)
+        td.set(self._action_key, action)
+        td.set(self._log_prob_key, logp.gather(-1, action.unsqueeze(-1)).squeeze(-1))
+        return td
+
+
 def make_actor(policy: TensorDictModule, action_key: str = "action") -> ProbabilisticActor:
-    """A categorical actor over ``policy``'s logits that also writes ``sample_log_prob``."""
-    return ProbabilisticActor(
+    """A categorical actor over ``policy``'s logits that also writes ``action_log_prob``
+    (:class:`CategoricalActor`)."""
+    actor = CategoricalActor(
         policy,
         in_keys=["logits"],
         out_keys=[action_key],
         distribution_class=Categorical,
         return_log_prob=True,
     )
+    actor._action_key, actor._log_prob_key = action_key, f"{action_key}_log_prob"
+    return actor
