@@ -119,10 +119,10 @@ def test_batches_are_the_first_episodes_with_their_returns_and_no_forced_stop(ca
     frames, max_steps = 47, 5
     env, actor = make(carry)
     collector = EpisodeCollector(env, actor, frames, gamma=GAMMA, max_steps=max_steps)
-    torch.manual_seed(1)
+    torch.manual_seed(4)  # a seed whose rounds collect more than `frames` (some discarded)
     batch = next(iter(collector))
     env, actor = make(carry)
-    torch.manual_seed(1)
+    torch.manual_seed(4)
     kept, ends, env_steps, stats = reference(env, actor, frames, max_steps)
     # the check says something: rows restarted inside a round, STOPs were forced, episodes cut
     assert stats["early"] and stats["forced"] and stats["cut"]
