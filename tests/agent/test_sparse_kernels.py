@@ -67,3 +67,14 @@ def test_values_that_need_a_gradient_take_embedding_bag():
     out = embedding_sum(index, value, table, sym * 50, bias, sym)
     out.backward(grad)
     assert value.grad is not None and value.grad.abs().sum() > 0
+
+
+def test_rows_outside_the_table_are_refused():
+    index, value, sym, table, bias, _ = _batch()
+    bad = index.clone()
+    bad[0, 0], value[0, 0] = 50, 1.0  # past the 50 columns of symbol 2's block for row 0
+    sym[0] = 2
+    with pytest.raises(ValueError, match="rows .* of a table of 150 rows"):
+        embedding_sum(bad, value, table, sym * 50, bias, sym)
+    with pytest.raises(ValueError, match="bias_index outside 0..2"):
+        embedding_sum(index, value, table, sym * 50, bias, sym + 1)

@@ -125,6 +125,18 @@ class _EmbeddingSum(torch.autograd.Function):
         return out, out_bias, None, None, None, None
 
 
+def _check_rows(index, offset, rows, bias_index, bias_rows) -> None:
+    """Raises where a row of ``table`` or ``bias`` outside them would be read."""
+    if not index.numel():
+        return
+    low, high = int(index.min()) + int(offset.min()), int(index.max()) + int(offset.max())
+    if low < 0 or high >= rows:
+        raise ValueError(f"observation_index + offset reaches rows {low}..{high} of a table of "
+                         f"{rows} rows")  # fmt: skip
+    if int(bias_index.min()) < 0 or int(bias_index.max()) >= bias_rows:
+        raise ValueError(f"bias_index outside 0..{bias_rows - 1}")
+
+
 def embedding_sum(
     index: torch.Tensor,
     value: torch.Tensor,
@@ -154,6 +166,7 @@ def embedding_sum(
         off = index.new_zeros(n) if offset is None else offset.reshape(-1).long()
         b = table.new_zeros(1, table.shape[1]) if bias is None else bias.reshape(-1, table.shape[1])
         bi = index.new_zeros(n) if bias_index is None else bias_index.reshape(-1).long()
+        _check_rows(index, off, table.shape[0], bi, b.shape[0])  # the kernels do not check
         return _EmbeddingSum.apply(table, b, index.contiguous(), value.contiguous(),
                                    off.contiguous(), bi.contiguous())  # fmt: skip
     if offset is not None:
