@@ -6,7 +6,7 @@ import ctypes
 import ctypes.util
 import sys
 
-__all__ = ["tune_malloc", "run_split", "machine_reference", "reference_line"]
+__all__ = ["tune_malloc", "chunk_bounds", "run_split", "machine_reference", "reference_line"]
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -43,25 +43,31 @@ _pool = None
 _pool_pid: int | None = None
 
 
+def chunk_bounds(n: int, min_chunk: int) -> list[tuple[int, int]]:
+    """``[0, n)`` in one chunk per torch intra-op thread, each at least ``min_chunk`` long
+    (below that a chunk costs more to hand out than it saves)."""
+    import torch
+
+    k = max(1, min(torch.get_num_threads(), n // max(1, min_chunk)))
+    bounds = [n * i // k for i in range(k + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
 def run_split(kernel, n: int, min_chunk: int, *args) -> None:
-    """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per torch intra-op thread
-    (at least ``min_chunk`` each), on a small thread pool; the kernels release the GIL. The
-    calling thread takes the first chunk."""
+    """Runs ``kernel(lo, hi, *args)`` over the chunks of :func:`chunk_bounds` on a small thread
+    pool (the kernels release the GIL); the calling thread takes the first chunk."""
     import os
     from concurrent.futures import ThreadPoolExecutor
 
-    import torch
-
     global _pool, _pool_pid
-    k = max(1, min(torch.get_num_threads(), n // max(1, min_chunk)))
-    if k == 1:
+    chunks = chunk_bounds(n, min_chunk)
+    if len(chunks) == 1:
         kernel(0, n, *args)
         return
-    bounds = [n * i // k for i in range(k + 1)]
-    if _pool is None or _pool_pid != os.getpid() or _pool._max_workers < k - 1:
-        _pool, _pool_pid = ThreadPoolExecutor(k - 1, "torchrl-sketch"), os.getpid()
-    futures = [_pool.submit(kernel, bounds[i], bounds[i + 1], *args) for i in range(1, k)]
-    kernel(bounds[0], bounds[1], *args)
+    if _pool is None or _pool_pid != os.getpid() or _pool._max_workers < len(chunks) - 1:
+        _pool, _pool_pid = ThreadPoolExecutor(len(chunks) - 1, "torchrl-sketch"), os.getpid()
+    futures = [_pool.submit(kernel, lo, hi, *args) for lo, hi in chunks[1:]]
+    kernel(*chunks[0], *args)
     for f in futures:
         f.result()
 

@@ -14,11 +14,10 @@ also scans the freshly written row, still in L1, for its non-zero entries.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import torch
+
+from torchrl_sketch.perf import chunk_bounds, run_split
 
 try:  # numba is a dependency, but the tensor path works without it
     import numba
@@ -35,29 +34,15 @@ OBS_DTYPES = (torch.float32, torch.float64, torch.uint8)
 
 # below this many rows a chunk costs more to hand out than it saves
 _MIN_ROWS_PER_CHUNK = 256
-_pool: ThreadPoolExecutor | None = None
-_pool_pid: int | None = None
 
 
 def _chunks(n: int) -> list[tuple[int, int]]:
-    k = max(1, min(torch.get_num_threads(), n // _MIN_ROWS_PER_CHUNK))
-    bounds = [n * i // k for i in range(k + 1)]
-    return list(zip(bounds[:-1], bounds[1:]))
+    return chunk_bounds(n, _MIN_ROWS_PER_CHUNK)
 
 
 def _run(kernel, n: int, *args) -> None:
     """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per torch thread."""
-    global _pool, _pool_pid
-    chunks = _chunks(n)
-    if len(chunks) == 1:
-        kernel(0, n, *args)
-        return
-    if _pool is None or _pool_pid != os.getpid() or _pool._max_workers < len(chunks):
-        _pool, _pool_pid = ThreadPoolExecutor(len(chunks), "craft-kernel"), os.getpid()
-    futures = [_pool.submit(kernel, lo, hi, *args) for lo, hi in chunks[1:]]
-    kernel(*chunks[0], *args)  # the calling thread takes the first chunk
-    for f in futures:
-        f.result()
+    run_split(kernel, n, _MIN_ROWS_PER_CHUNK, *args)
 
 
 if HAVE_NUMBA:
