@@ -82,19 +82,19 @@ if HAVE_NUMBA:
                     o[c] += v * t[c]
 
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
-    def _scatter_rows(c0, c1, index, value, offset, grad, bias_index, out, out_bias):
+    def _scatter_rows(index, value, offset, grad, bias_index, out, out_bias):
         # out[offset[r] + index[r, w]] += value[r, w] * grad[r]; out_bias[bias_index[r]] += grad[r]
-        w = c1 - c0
+        h = grad.shape[1]
         for r in range(index.shape[0]):
-            g = grad[r, c0:c1]
-            ob = out_bias[bias_index[r], c0:c1]
-            for c in range(w):
+            g = grad[r, :]
+            ob = out_bias[bias_index[r], :]
+            for c in range(h):
                 ob[c] += g[c]
             base = offset[r]
             for k in range(_width(value, r)):
                 v = value[r, k]
-                o = out[base + index[r, k], c0:c1]
-                for c in range(w):
+                o = out[base + index[r, k], :]
+                for c in range(h):
                     o[c] += v * g[c]
 
 
@@ -120,8 +120,8 @@ class _EmbeddingSum(torch.autograd.Function):
         out_bias = grad.new_zeros(ctx.bias_rows, grad.shape[1])
         # one thread: splitting the columns (or the rows) over two threads measured slower
         # or barely faster on two cores (docs/experiments.md)
-        _scatter_rows(0, grad.shape[1], index.numpy(), value.numpy(), offset.numpy(),
-                      grad.numpy(), bias_index.numpy(), out.numpy(), out_bias.numpy())  # fmt: skip
+        _scatter_rows(index.numpy(), value.numpy(), offset.numpy(), grad.numpy(),
+                      bias_index.numpy(), out.numpy(), out_bias.numpy())  # fmt: skip
         return out, out_bias, None, None, None, None
 
 
