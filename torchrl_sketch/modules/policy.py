@@ -167,12 +167,18 @@ class SketchPolicy(SymbolRouted, TensorDictModule):
 
 
 class CategoricalActor(ProbabilisticActor):
-    """A :class:`~torchrl.modules.ProbabilisticActor` over categorical ``logits`` that samples
-    without building the distribution object where actions are drawn (``RANDOM``
-    exploration): one uniform number per row against the cumulative softmax (inverse CDF),
-    and the log-probability gathered from the log-softmax. The same distribution and the same
-    entries as the parent's ``Categorical``; other exploration types and ``get_dist`` (the
-    losses) go through the parent."""
+    """A :class:`~torchrl.modules.ProbabilisticActor` over ``policy``'s categorical ``logits``,
+    writing ``action_key`` and ``<action_key>_log_prob``, that samples without building the
+    distribution object where actions are drawn (``RANDOM`` exploration): one uniform number
+    per row against the cumulative softmax (inverse CDF), and the log-probability gathered
+    from the log-softmax. The same distribution and the same entries as the parent's
+    ``Categorical``; other exploration types and ``get_dist`` (the losses) go through the
+    parent."""
+
+    def __init__(self, policy: TensorDictModule, action_key: str = "action") -> None:
+        super().__init__(policy, in_keys=["logits"], out_keys=[action_key],
+                         distribution_class=Categorical, return_log_prob=True)  # fmt: skip
+        self._action_key, self._log_prob_key = action_key, f"{action_key}_log_prob"
 
     def forward(self, tensordict: TensorDictBase = None, tensordict_out=None, **kwargs):
         if tensordict_out is not None or kwargs or exploration_type() != ExplorationType.RANDOM:
@@ -190,12 +196,4 @@ class CategoricalActor(ProbabilisticActor):
 def make_actor(policy: TensorDictModule, action_key: str = "action") -> ProbabilisticActor:
     """A categorical actor over ``policy``'s logits that also writes ``action_log_prob``
     (:class:`CategoricalActor`)."""
-    actor = CategoricalActor(
-        policy,
-        in_keys=["logits"],
-        out_keys=[action_key],
-        distribution_class=Categorical,
-        return_log_prob=True,
-    )
-    actor._action_key, actor._log_prob_key = action_key, f"{action_key}_log_prob"
-    return actor
+    return CategoricalActor(policy, action_key)
