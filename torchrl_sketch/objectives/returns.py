@@ -17,7 +17,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives.value import ValueEstimatorBase
 
-__all__ = ["MonteCarloAdvantage"]
+__all__ = ["MonteCarloAdvantage", "estimate_with_shared_values"]
 
 
 class MonteCarloAdvantage(ValueEstimatorBase):
@@ -105,3 +105,28 @@ class MonteCarloAdvantage(ValueEstimatorBase):
         tensordict.set(keys.value, value)
         tensordict.set(keys.advantage, ret - value)
         return tensordict
+
+
+def estimate_with_shared_values(
+    estimator: ValueEstimatorBase,
+    critic: TensorDictModule,
+    batch: TensorDictBase,
+    value_key="state_value",
+) -> TensorDictBase:
+    """Runs ``estimator`` (built without a value network) over a ``(worlds, time)`` batch of
+    running worlds with one critic call per state: where a world went on, a step's next state
+    is the next step's root state, so its value is taken from there; the critic reads the next
+    states only where an episode ended or the batch ends. Writes both values and the
+    estimator's outputs into ``batch``."""
+    keys = critic.in_keys
+    n, t = batch.shape
+    value = critic(batch.select(*keys).reshape(-1)).get(value_key).reshape(n, t, -1)
+    nxt = batch.get("next")
+    cut = nxt.get("done").reshape(n, t).clone()
+    cut[:, -1] = True
+    next_value = torch.empty_like(value)
+    next_value[:, :-1] = value[:, 1:]
+    next_value[cut] = critic(nxt.select(*keys)[cut]).get(value_key)
+    batch.set(value_key, value)
+    nxt.set(value_key, next_value)
+    return estimator(batch)

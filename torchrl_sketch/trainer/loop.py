@@ -20,6 +20,7 @@ from torch import nn
 
 from torchrl_sketch.agents import build_agent
 from torchrl_sketch.objectives import SketchActorCriticLoss
+from torchrl_sketch.objectives.returns import estimate_with_shared_values
 from torchrl_sketch.optim import init_unit_scaling_, rescale_by_squared_norm_
 from torchrl_sketch.trainer import checkpoint as ckpt
 from torchrl_sketch.trainer.builders import (
@@ -137,20 +138,18 @@ class Trainer:
 
     def _unread_entries(self) -> tuple[str, ...]:
         """The dense ``observation``, where no module of an on-policy agent reads it (the
-        sparse layers read the world's non-zeros): the collector need not store it."""
+        sparse layers read the world's non-zeros): the collector need not store it. A replay
+        learner keeps what it is given, a norm reads the observation, and a loss without
+        ``in_keys`` may read it: then nothing is left out."""
         if (self.learner is not None or getattr(self.policy, "norm", None) is not None
                 or not hasattr(self.loss, "in_keys")):  # fmt: skip
-            return ()  # a replay learner keeps what it is given, a norm reads the observation,
-        reads = {*self.actor.in_keys, *self.loss.in_keys}  # a loss without in_keys may too
+            return ()
+        reads = {*self.actor.in_keys, *self.loss.in_keys, *getattr(self.loss, "minibatch_keys", ())}
         if self.critic is not None:
             reads |= set(self.critic.in_keys)
-        reads |= set(getattr(self.loss, "minibatch_keys", ()))
         dense = "observation" in self.env.observation_spec.keys()
-        return (
-            ("observation",)
-            if dense and not reads & {"observation", ("next", "observation")}
-            else ()
-        )
+        unread = dense and not reads & {"observation", ("next", "observation")}
+        return ("observation",) if unread else ()
 
     def _start_from(self, c) -> None:
         if c.resume and c.init:
@@ -233,25 +232,13 @@ class Trainer:
         return stats
 
     def _estimate_with_shared_values(self, batch: TensorDictBase) -> bool:
-        """The loss's estimator over a ``(worlds, time)`` batch with one critic call per state:
-        where a world went on, a step's next state is the next step's root state, so its value
-        is taken from there; the critic reads the next states only where an episode ended or
-        the batch ends. False (nothing done) where that does not apply."""
+        """The loss's estimator with one critic call per state
+        (:func:`~torchrl_sketch.objectives.returns.estimate_with_shared_values`); False
+        (nothing done) where the batch is not ``(worlds, time)`` of running worlds."""
         est = getattr(self.loss, "given_values_estimator", None)
         if est is None or self.critic is None or self.episodic or batch.ndim != 2:
             return False
-        keys, vkey = self.critic.in_keys, self.loss.tensor_keys.value
-        n, t = batch.shape
-        value = self.critic(batch.select(*keys).reshape(-1)).get(vkey).reshape(n, t, -1)
-        nxt = batch.get("next")
-        cut = nxt.get("done").reshape(n, t).clone()
-        cut[:, -1] = True
-        next_value = torch.empty_like(value)
-        next_value[:, :-1] = value[:, 1:]
-        next_value[cut] = self.critic(nxt.select(*keys)[cut]).get(vkey)
-        batch.set(vkey, value)
-        nxt.set(vkey, next_value)
-        est(batch)
+        estimate_with_shared_values(est, self.critic, batch, self.loss.tensor_keys.value)
         return True
 
     # ------------------------------------------------------------------ main loop
