@@ -56,6 +56,16 @@ def discounted_returns(reward: torch.Tensor, length: torch.Tensor, gamma: float)
     return out
 
 
+def worlds_of(env: EnvBase, collector: str) -> int:
+    """The number of worlds of ``env``, which a ``collector`` needs batched in one dimension."""
+    if len(env.batch_size) != 1:
+        raise ValueError(
+            f"{collector} needs an env with one batch dimension, got batch_size "
+            f"{tuple(env.batch_size)}"
+        )
+    return int(env.batch_size[0])
+
+
 class EpisodeCollector:
     """Rounds of one whole episode per env row; batches of their first transitions.
 
@@ -122,11 +132,7 @@ class EpisodeCollector:
         return_key: NestedKey = "value_target",
         exploration_type: ExplorationType = ExplorationType.RANDOM,
     ) -> None:
-        if len(env.batch_size) != 1:
-            raise ValueError(
-                f"EpisodeCollector needs an env with one batch dimension, got batch_size "
-                f"{tuple(env.batch_size)}"
-            )
+        n_envs = worlds_of(env, "EpisodeCollector")
         if int(frames_per_batch) < 1:
             raise ValueError(f"frames_per_batch={frames_per_batch}: expected a positive integer")
         max_steps = getattr(env, "max_steps", None) if max_steps is None else max_steps
@@ -140,7 +146,7 @@ class EpisodeCollector:
         self.frames_per_batch, self.max_steps = int(frames_per_batch), int(max_steps)
         self.gamma, self.return_key = float(gamma), return_key
         self.exploration_type = exploration_type
-        self.n_envs = int(env.batch_size[0])
+        self.n_envs = n_envs
         self._next_traj = 0
         self._clear_counts()
         self.episode_ends: TensorDictBase | None = None

@@ -21,6 +21,8 @@ from tensordict.utils import NestedKey
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_sketch.trainer.episodes import worlds_of
+
 __all__ = ["StepCollector"]
 
 
@@ -54,12 +56,7 @@ class StepCollector:
         exclude: Iterable[NestedKey] = (),
         exploration_type: ExplorationType = ExplorationType.RANDOM,
     ) -> None:
-        if len(env.batch_size) != 1:
-            raise ValueError(
-                f"StepCollector needs an env with one batch dimension, got batch_size "
-                f"{tuple(env.batch_size)}"
-            )
-        self.n_envs = int(env.batch_size[0])
+        self.n_envs = worlds_of(env, "StepCollector")
         if int(frames_per_batch) < 1 or int(frames_per_batch) % self.n_envs:
             raise ValueError(
                 f"frames_per_batch={frames_per_batch} must be a positive multiple of the env's "
