@@ -32,8 +32,8 @@ from torchrl_sketch import SketchEnv  # noqa: E402
 from torchrl_sketch.perf import tune_malloc  # noqa: E402
 
 
-def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32):
-    world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype)
+def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32, emit_index: bool = False):
+    world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype, emit_index=emit_index)
     return SketchEnv(world) if sketch else world
 
 
@@ -146,7 +146,7 @@ def thread_table(seconds: float) -> None:
             rates = []
             for threads in (1, 2):
                 torch.set_num_threads(threads)
-                rates.append(loop_rate(CraftEnv(batch_size=[4096], seed=0, **kwargs), seconds))
+                rates.append(loop_rate(make_craft(4096, False, **kwargs), seconds))
             print(f"| {name} | {rates[0]:,.0f} | {rates[1]:,.0f} | {rates[1] / rates[0]:.2f}x |")
     finally:
         torch.set_num_threads(old)
