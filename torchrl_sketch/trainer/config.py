@@ -276,9 +276,8 @@ class CollectorConfig:
     """Batches and stopping rules (any of them ends training)."""
 
     frames_per_batch: int = 2000  # D transitions per update
-    # steps: slices of the running worlds (into a reused buffer) | torchrl: the same slices
-    # through TorchRL's Collector | episodes: whole episodes, one per world in lockstep, until D
-    # transitions (the authors' trainer; with loss.estimator=mc)
+    # steps: slices of the running worlds | torchrl: the same through TorchRL's Collector |
+    # episodes: whole episodes in lockstep until D transitions (the authors'; loss.estimator=mc)
     mode: str = "steps"
     max_updates: int | None = None
     max_frames: int | None = None
