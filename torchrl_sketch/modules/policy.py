@@ -10,6 +10,7 @@ features (``embedding_bag``), which is exactly the dense product at a fraction o
 from __future__ import annotations
 
 from collections.abc import Sequence
+from copy import deepcopy
 
 import torch
 from tensordict import TensorDictBase
@@ -179,14 +180,33 @@ class CategoricalActor(ProbabilisticActor):
         super().__init__(policy, in_keys=["logits"], out_keys=[action_key],
                          distribution_class=Categorical, return_log_prob=True)  # fmt: skip
         self._action_key, self._log_prob_key = action_key, f"{action_key}_log_prob"
+        self.generator: torch.Generator | None = None  # None: torch's global one
+        self.always_sample = False  # True: sample whatever the (process-wide) exploration type
+
+    def sampling_copy(self, seed: int) -> CategoricalActor:
+        """A copy with its own parameters that always samples, from its own generator seeded
+        with ``seed``: an actor for another thread, which neither races for torch's global
+        generator nor follows the exploration type another thread sets (tensordict's is
+        process-wide)."""
+        copy = deepcopy(self)
+        copy.requires_grad_(False)
+        copy.generator = torch.Generator(device=self._device_of()).manual_seed(int(seed))
+        copy.always_sample = True
+        return copy
+
+    def _device_of(self) -> torch.device:
+        p = next(self.parameters(), None)
+        return torch.device("cpu") if p is None else p.device
 
     def forward(self, tensordict: TensorDictBase = None, tensordict_out=None, **kwargs):
-        if tensordict_out is not None or kwargs or exploration_type() != ExplorationType.RANDOM:
+        sample = self.always_sample or exploration_type() == ExplorationType.RANDOM
+        if tensordict_out is not None or kwargs or not sample:
             return super().forward(tensordict, tensordict_out, **kwargs)
         td = self.module[0](tensordict)
         logits = td.get("logits")
         logp = logits.log_softmax(-1)
-        u = torch.rand(logits.shape[:-1] + (1,), device=logits.device, dtype=logp.dtype)
+        u = torch.rand(logits.shape[:-1] + (1,), device=logits.device, dtype=logp.dtype,
+                       generator=self.generator)  # fmt: skip
         action = (logp.exp().cumsum(-1) < u).sum(-1).clamp_max_(logits.shape[-1] - 1)
         td.set(self._action_key, action)
         td.set(self._log_prob_key, logp.gather(-1, action.unsqueeze(-1)).squeeze(-1))

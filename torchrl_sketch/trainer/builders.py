@@ -21,6 +21,7 @@ from torchrl_sketch.optim import TFRMSprop
 from torchrl_sketch.sketch import ContinuousSketchEnv, SketchEnv
 from torchrl_sketch.trainer.config import Config, make_config
 from torchrl_sketch.trainer.episodes import EpisodeCollector
+from torchrl_sketch.trainer.overlap import OverlapCollector
 from torchrl_sketch.trainer.steps import StepCollector
 
 __all__ = [
@@ -211,13 +212,18 @@ def make_curriculum(curriculum_cfg, env: SketchEnv) -> CurriculumSampler:
 def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclude=()):
     """The collector of ``cfg.collector.mode``, endless (the trainer stops it): ``steps``
     (default) slices of the running worlds into a reused buffer, without the entries in
-    ``exclude`` (:class:`~torchrl_sketch.trainer.steps.StepCollector`); ``torchrl`` the same
+    ``exclude`` (:class:`~torchrl_sketch.trainer.steps.StepCollector`; with
+    ``collector.overlap``, in a thread beside the learner:
+    :class:`~torchrl_sketch.trainer.overlap.OverlapCollector`); ``torchrl`` the same
     slices through TorchRL's single-process ``Collector``; ``episodes`` the whole-episode
     collector of the authors' trainer."""
     mode = "steps" if cfg is None else cfg.collector.mode
     if mode == "episodes":
         return EpisodeCollector(env, actor, frames_per_batch, gamma=cfg.loss.gamma,
                                 max_steps=cfg.env.max_steps)  # fmt: skip
+    if mode == "steps" and cfg is not None and cfg.collector.overlap:
+        steps = StepCollector(env, actor, frames_per_batch, exclude=exclude, buffers=2)
+        return OverlapCollector(steps, actor, seed=cfg.seed + 104_729)
     if mode == "steps":
         return StepCollector(env, actor, frames_per_batch, exclude=exclude)
     return Collector(

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from torchrl_sketch.modules.critic import value_group
+from torchrl_sketch.trainer.overlap import OverlapCollector
 
 __all__ = [
     "FORMAT_VERSION",
@@ -54,8 +55,12 @@ def identity(trainer) -> dict[str, Any]:
 
 def trainer_state(trainer) -> dict[str, Any]:
     """The trainer's whole state (what a checkpoint file holds)."""
+    # first: an overlapping collector waits for its batch in flight, which steps the worlds
+    overlap = isinstance(trainer.collector, OverlapCollector)
+    collector = trainer.collector.state_dict() if overlap else None
     return {
         **identity(trainer),
+        "collector": collector,
         "policy": trainer.policy.state_dict(),
         "critic": {} if trainer.critic is None else trainer.critic.state_dict(),
         "learner": None if trainer.learner is None else trainer.learner.state_dict(),
@@ -192,6 +197,8 @@ def load_into(trainer, path: str | Path) -> None:
     trainer.curriculum.load_state_dict(state["curriculum"])
     torch.set_rng_state(state["torch_rng"])
     trainer.collector.reset(restore=state["env"])
+    if state.get("collector") is not None and isinstance(trainer.collector, OverlapCollector):
+        trainer.collector.load_state_dict(state["collector"])  # the batch collected ahead
     c = state["counters"]
     trainer.updates, trainer.frames = c["updates"], c["frames"]
     trainer.episodes, trainer.elapsed = c["episodes"], c["elapsed"]

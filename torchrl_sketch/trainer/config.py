@@ -279,6 +279,7 @@ class CollectorConfig:
     # steps: slices of the running worlds | torchrl: the same through TorchRL's Collector |
     # episodes: whole episodes in lockstep until D transitions (the authors'; loss.estimator=mc)
     mode: str = "steps"
+    overlap: bool = False  # steps: collect the next batch in a thread while this one trains
     max_updates: int | None = None
     max_frames: int | None = None
     max_episodes: int | None = 4_000_000
@@ -417,8 +418,9 @@ def check_recipe(cfg) -> None:
 
 
 def check_modes(cfg) -> None:
-    """Refuses an unknown collector mode, estimator, gradient rescaling or initialisation, and
-    a whole-episode collector without the Monte Carlo estimator (or the reverse)."""
+    """Refuses an unknown collector mode, estimator, gradient rescaling or initialisation, an
+    overlap with a collector other than the slices, and a whole-episode collector without the
+    Monte Carlo estimator (or the reverse)."""
     choices = {
         "collector.mode": (cfg.collector.mode, ("steps", "torchrl", "episodes")),
         "loss.estimator": (cfg.loss.estimator, ("gae", "mc")),
@@ -429,6 +431,11 @@ def check_modes(cfg) -> None:
     for key, (value, valid) in choices.items():
         if value not in valid:
             raise ConfigError(f"{key}={value!r}: expected one of {list(valid)}")
+    if cfg.collector.overlap and cfg.collector.mode != "steps":
+        raise ConfigError(
+            f"collector.overlap=true with collector.mode={cfg.collector.mode}: only the slice "
+            "collector (collector.mode=steps) collects beside the learner"
+        )
     if (cfg.collector.mode == "episodes") != (cfg.loss.estimator == "mc"):
         raise ConfigError(
             f"collector.mode={cfg.collector.mode} with loss.estimator={cfg.loss.estimator}: the "

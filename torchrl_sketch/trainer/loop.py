@@ -43,6 +43,7 @@ from torchrl_sketch.trainer.logging import (
     plot_learning_curve,
     sketch_lengths,
 )
+from torchrl_sketch.trainer.overlap import OverlapCollector
 
 __all__ = ["Trainer", "TrainingDiverged"]
 
@@ -360,6 +361,7 @@ class Trainer:
         completion = float("nan")
         start = time.perf_counter() - self.elapsed
         iterator = iter(self.collector)
+        overlap = isinstance(self.collector, OverlapCollector)
         while not self._done():
             batch = next(iterator)
             if self.episodic:  # every step the worlds took, every episode of the rounds
@@ -368,10 +370,12 @@ class Trainer:
             else:
                 self.frames += batch.numel()
                 self.episodes += self.curriculum.update(batch)
-            stats = self._update(batch)
-            self.updates += 1
             self.curriculum.step()  # the authors' period mode recomputes every N updates
             self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
+            if overlap:  # the next batch fills in a thread while this one trains
+                self.collector.prefetch()
+            stats = self._update(batch)
+            self.updates += 1
             self.elapsed = time.perf_counter() - start
             fps = self.frames / max(self.elapsed, 1e-9)
             row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
@@ -392,21 +396,16 @@ class Trainer:
             if target is not None and completion >= target:
                 break
         bar.close()
+        if overlap:  # nothing runs beside the caller once train() returns
+            self.collector.wait()
         saved = self.last_good is not None and self._saved_at == self.updates
         if self.run_dir is not None and c.checkpoint.every and not saved:
             self.save_checkpoint(self.run_dir / "checkpoint.pt")
-        return {
-            "updates": self.updates,
-            "frames": self.frames,
-            "episodes": self.episodes,
-            "minutes": self.elapsed / 60,
-            "completion": completion,
-            "fps": self.frames / max(self.elapsed, 1e-9),
-            "history": self.history,
-            "best": self.best(),
-            "warm_start": self.warm_start_info,
-            "calls": self.calls,
-        }
+        return {"updates": self.updates, "frames": self.frames, "episodes": self.episodes,
+                "minutes": self.elapsed / 60, "completion": completion,
+                "fps": self.frames / max(self.elapsed, 1e-9), "history": self.history,
+                "best": self.best(), "warm_start": self.warm_start_info,
+                "calls": self.calls}  # fmt: skip
 
     def best(self) -> dict[str, Any] | None:
         """The evaluation of highest mean completion so far (the paper reports the Q

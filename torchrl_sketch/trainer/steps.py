@@ -7,7 +7,7 @@ episode cut at a batch's end goes on in the next one). It does less per step: th
 ``step_and_maybe_reset`` are called directly, each step's entries are copied into a buffer
 allocated once, and entries nobody reads (``exclude``, e.g. the dense crafting observation
 when the agent reads its non-zeros) are never stored. The yielded batch is that buffer: the
-next batch overwrites it (clone it to keep it).
+next batch overwrites it (clone it to keep it), or, with ``buffers=2``, the one after it.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ class StepCollector:
         frames_per_batch: transitions per batch, a multiple of ``n_envs``.
         exclude: entries not to store (root keys; their ``"next"`` twins are dropped too).
         exploration_type: the policy's interaction mode (sampling, as TorchRL's ``Collector``).
+        buffers: buffers to take turns (2: a batch stays intact while the next is collected,
+            as :class:`~torchrl_sketch.trainer.overlap.OverlapCollector` needs).
 
     Examples:
         >>> from torchrl_sketch import SketchEnv
@@ -55,6 +57,7 @@ class StepCollector:
         frames_per_batch: int,
         exclude: Iterable[NestedKey] = (),
         exploration_type: ExplorationType = ExplorationType.RANDOM,
+        buffers: int = 1,
     ) -> None:
         self.n_envs = worlds_of(env, "StepCollector")
         if int(frames_per_batch) < 1 or int(frames_per_batch) % self.n_envs:
@@ -67,8 +70,13 @@ class StepCollector:
         self.steps = self.frames_per_batch // self.n_envs
         self.exclude = [k if isinstance(k, str) else tuple(k) for k in exclude]
         self.exploration_type = exploration_type
-        self._buffer: TensorDictBase | None = None
-        self._pairs: list[tuple[NestedKey, list[torch.Tensor]]] = []
+        if int(buffers) < 1:
+            raise ValueError(f"buffers={buffers}: expected at least one buffer")
+        self.n_buffers = int(buffers)
+        self._buffers: list[TensorDictBase] = []
+        # per buffer, per key, one view per time step: the per-step copy is a list of copy_
+        self._pairs: list[list[tuple[NestedKey, list[torch.Tensor]]]] = []
+        self._turn = 0  # the buffer the next batch fills
         self.reset()  # as TorchRL's Collector: the worlds start when the collector is built
 
     # ------------------------------------------------------------------ TorchRL collector API
@@ -91,20 +99,43 @@ class StepCollector:
                                     for k in self.exclude}  # fmt: skip
         keys = [k for k in step.keys(True, True) if k not in drop]
         kept = step.select(*keys)
-        self._buffer = buf = kept.unsqueeze(1).expand(self.n_envs, self.steps).clone()
-        # per key, one view per time step: the per-step copy is a list of copy_ calls
-        self._pairs = [(k, list(buf.get(k).unbind(1))) for k in keys]
+        for _ in range(self.n_buffers):
+            buf = kept.unsqueeze(1).expand(self.n_envs, self.steps).clone()
+            self._buffers.append(buf)
+            self._pairs.append([(k, list(buf.get(k).unbind(1))) for k in keys])
+
+    def stored_keys(self) -> list[NestedKey]:
+        """The entries each batch holds (known after the first batch)."""
+        return [k for k, _ in self._pairs[0]] if self._pairs else []
+
+    @torch.no_grad()
+    def put_batch(self, batch: TensorDictBase) -> TensorDictBase:
+        """Writes ``batch`` (a checkpoint's batch collected ahead) into the buffer the next
+        batch would fill, as if it had been collected there; returns that buffer."""
+        if tuple(batch.batch_size) != (self.n_envs, self.steps):
+            raise ValueError(
+                f"a batch of shape {tuple(batch.batch_size)} does not fit this collector's "
+                f"({self.n_envs}, {self.steps})"
+            )
+        if not self._buffers:
+            self._allocate(batch[:, 0])
+        turn = self._turn
+        buf = self._buffers[turn]
+        for key, _ in self._pairs[turn]:
+            buf.get(key).copy_(batch.get(key))
+        self._turn = (turn + 1) % self.n_buffers
+        return buf
 
     @torch.no_grad()
     def next_batch(self) -> TensorDictBase:
         """The next ``T`` steps of every world, as a ``(n_envs, T)`` TensorDict (the buffer)."""
-        td = self._td
+        td, turn = self._td, self._turn
         with set_exploration_type(self.exploration_type):
             for t in range(self.steps):
                 out, td = self.env.step_and_maybe_reset(self.policy(td))
-                if self._buffer is None:
+                if not self._buffers:
                     self._allocate(out)
-                for key, views in self._pairs:
+                for key, views in self._pairs[turn]:
                     views[t].copy_(out.get(key))
-        self._td = td
-        return self._buffer
+        self._td, self._turn = td, (turn + 1) % self.n_buffers
+        return self._buffers[turn]
