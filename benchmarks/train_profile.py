@@ -9,7 +9,11 @@ value estimation, the loss's forward, its backward, the optimizer, the rest of t
 amortised over ``eval.every`` updates. Each thread count runs in its own process.
 
 Usage:
-    python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [overrides ...]
+    python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [--overlap] [overrides ...]
+
+``--overlap`` also runs the same updates with ``collector.overlap=true`` (collection in a second
+thread beside the learner; its parts overlap, so only its end-to-end rate is printed, with the
+seconds the learner waited for the collector and the collector's own seconds).
 
 The machine's fill bandwidth and matmul rate, measured before and after the runs, are printed
 beside the table (machines of one class differ, and a busy neighbour slows every part). The
@@ -149,30 +153,66 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
             "torch_threads": torch.get_num_threads()}  # fmt: skip
 
 
+def overlapped(updates: int, threads: int, overrides: list[str]) -> dict:
+    """The same run with ``collector.overlap=true``: end to end only."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchrl_sketch.perf import tune_malloc
+    from torchrl_sketch.train import CONF
+    from torchrl_sketch.trainer import Trainer
+
+    tune_malloc()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("config", overrides=[
+            "recipe=fast", "logger=csv", f"threads={threads}", "checkpoint.every=0",
+            "eval.every=0", "collector.max_minutes=null", "collector.max_episodes=null",
+            f"collector.max_updates={updates}", "collector.overlap=true", *overrides])  # fmt: skip
+    import tempfile
+
+    trainer = Trainer(OmegaConf.to_container(cfg, resolve=True),
+                      run_dir=Path(tempfile.mkdtemp(prefix="train_profile_")))  # fmt: skip
+    start = time.perf_counter()
+    trainer.train()
+    wall = time.perf_counter() - start
+    col = trainer.collector
+    return {"threads": threads, "frames": trainer.frames, "wall": wall, "waited": col.wait_s,
+            "collecting": col.collect_s}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--updates", type=int, default=30)
     p.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     p.add_argument("--eval-every", type=int, default=50, help="the recipe's evaluation period")
+    p.add_argument("--overlap", action="store_true", help="also time collector.overlap=true")
     p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--child-overlap", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     if args.child is not None:  # one thread count, in its own process
-        print(
-            "RESULT "
-            + json.dumps(profile(args.updates, args.child, args.overrides, args.eval_every))
-        )
+        if args.child_overlap:
+            result = overlapped(args.updates, args.child, args.overrides)
+        else:
+            result = profile(args.updates, args.child, args.overrides, args.eval_every)
+        print("RESULT " + json.dumps(result))
         return {}
     from torchrl_sketch.perf import machine_reference, reference_line
 
     before = machine_reference()
-    results = []
-    for n in [int(x) for x in args.threads.split(",")]:
+    results, overlaps = [], []
+
+    def child(n: int, *extra: str) -> dict:
         cmd = [sys.executable, __file__, "--child", str(n), "--updates", str(args.updates),
-               "--eval-every", str(args.eval_every), *args.overrides]  # fmt: skip
+               "--eval-every", str(args.eval_every), *extra, *args.overrides]  # fmt: skip
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
         line = next(x for x in out.stdout.splitlines() if x.startswith("RESULT "))
-        results.append(json.loads(line[len("RESULT ") :]))
+        return json.loads(line[len("RESULT ") :])
+
+    for n in [int(x) for x in args.threads.split(",")]:
+        results.append(child(n))
+        if args.overlap:  # the same sitting, right after the synchronous run
+            overlaps.append(child(n, "--child-overlap"))
     head = "| part | " + " | ".join(f"{r['threads']} thread(s): µs/step (share)" for r in results)
     print(head + " |")
     print("|---|" + "---|" * len(results))
@@ -189,13 +229,19 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{r['threads']} thread(s): {r['frames']:,} env steps in {r['wall']:.1f} s, "
               f"{r['frames'] / r['wall']:,.0f} env steps/s end to end (evaluation: "
               f"{r['evaluation']:.1f} s each, every {r['eval_every']} updates)")  # fmt: skip
+    for r, o in zip(results, overlaps):
+        rate, sync = o["frames"] / o["wall"], r["frames"] / r["wall"]
+        print(f"{o['threads']} thread(s), collector.overlap=true: {rate:,.0f} env steps/s end "
+              f"to end ({rate / sync:.2f}x the synchronous run; the learner waited "
+              f"{o['waited']:.1f} s of {o['wall']:.1f} s for the collector, which collected "
+              f"for {o['collecting']:.1f} s)")  # fmt: skip
     after = machine_reference()
     print("before the runs, " + reference_line(before))
     print("after the runs,  " + reference_line(after))
     rates = [f"{r['frames'] / r['wall']:,.0f}" for r in results]
     print("train_profile: " + ", ".join(f"{rate} env steps/s end to end with {r['threads']} "
                                         f"thread(s)" for rate, r in zip(rates, results)))  # fmt: skip
-    return {"results": results, "machine": [before, after]}
+    return {"results": results, "overlap": overlaps, "machine": [before, after]}
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 def test_profile_parts_add_up(capsys):
     from train_profile import PARTS, main
 
-    out = main(["--updates", "2", "--threads", "1", "--eval-every", "2", "env.n_envs=16",
+    out = main(["--updates", "2", "--threads", "1", "--eval-every", "2", "--overlap", "env.n_envs=16",
                 "collector.frames_per_batch=256", "eval.n_envs=40", "eval.episodes_per_task=2"])  # fmt: skip
     (r,) = out["results"]
     assert r["frames"] == 512 and r["torch_threads"] == 1
@@ -21,5 +21,10 @@ def test_profile_parts_add_up(capsys):
     assert abs(sum(measured.values()) - r["wall"]) < 1e-6 * max(1.0, r["wall"])
     assert all(v >= 0 for k, v in measured.items() if k != "collector rest")
     assert r["parts"]["world"] > 0 and r["parts"]["loss backward"] > 0
-    last = capsys.readouterr().out.strip().splitlines()[-1]
+    (o,) = out["overlap"]  # the same updates with collection beside the learner
+    assert o["frames"] == 512 and 0 < o["collecting"] and 0 <= o["waited"] <= o["wall"]
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert any("collector.overlap=true" in line and "x the synchronous run" in line
+               for line in printed)  # fmt: skip
+    last = printed[-1]
     assert last.startswith("train_profile: ") and "end to end with 1 thread(s)" in last

@@ -19,6 +19,7 @@ so a resumed run trains on the same batches as one that never stopped.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -81,6 +82,9 @@ class OverlapCollector:
         self._thread: threading.Thread | None = None
         self._ready: TensorDictBase | None = None  # a batch collected and not yet handed out
         self._error: BaseException | None = None
+        # seconds spent collecting (either thread) and waiting for the thread (the caller):
+        # which side bounds the pair
+        self.collect_s = self.wait_s = 0.0
 
     @property
     def env(self):
@@ -97,10 +101,12 @@ class OverlapCollector:
                 dst.copy_(src)
 
     def _collect(self) -> None:
+        start = time.perf_counter()
         try:
             self._ready = self.collector.next_batch()
         except BaseException as err:  # handed to the caller at the next wait
             self._error = err
+        self.collect_s += time.perf_counter() - start
 
     def prefetch(self) -> None:
         """Starts collecting the next batch in the background with the actor's parameters as
@@ -115,8 +121,10 @@ class OverlapCollector:
     def wait(self) -> None:
         """Waits for the batch in flight, if any; re-raises what the thread raised."""
         if self._thread is not None:
+            start = time.perf_counter()
             self._thread.join()
             self._thread = None
+            self.wait_s += time.perf_counter() - start
         if self._error is not None:
             err, self._error = self._error, None
             raise err
