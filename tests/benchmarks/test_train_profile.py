@@ -22,7 +22,7 @@ def test_profile_parts_add_up(capsys):
     assert all(v >= 0 for k, v in measured.items() if k != "collector rest")
     assert r["parts"]["world"] > 0 and r["parts"]["loss backward"] > 0
     (o,) = out["overlap"]  # the same updates with collection beside the learner
-    assert o["frames"] == 512 and 0 < o["collecting"] and 0 <= o["waited"] <= o["wall"]
+    assert o["frames"] == 512 and o["collecting"] > 0 and 0 <= o["waited"] <= o["wall"]
     printed = capsys.readouterr().out.strip().splitlines()
     assert any("collector.overlap=true" in line and "x the synchronous run" in line
                for line in printed)  # fmt: skip
