@@ -23,7 +23,13 @@ from torchrl_sketch.modules.critic import TaskCritic, TaskMLPCritic
 from torchrl_sketch.modules.gaussian import ContinuousSubpolicyStack
 from torchrl_sketch.modules.policy import SubpolicyStack
 
-__all__ = ["TFRMSprop", "rescale_by_squared_norm_", "uniform_unit_scaling_", "init_unit_scaling_"]
+__all__ = [
+    "TFRMSprop",
+    "clip_grad_norm_",
+    "rescale_by_squared_norm_",
+    "uniform_unit_scaling_",
+    "init_unit_scaling_",
+]
 
 UNIT_SCALING_FACTOR = 1.43  # ``RELU_SCALE`` in the authors' models/net.py
 
@@ -118,6 +124,20 @@ def _dense_grad(p: torch.Tensor) -> torch.Tensor:
             "(every accumulator decays at every step) needs a dense gradient"
         )
     return p.grad
+
+
+def clip_grad_norm_(parameters: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_``, bit for bit, without its multiplication by 1 where
+    the norm is below ``max_norm``: torch multiplies every gradient by the clamped factor to
+    spare an accelerator a synchronisation, which on the CPU is a pass over every parameter
+    for nothing (a tenth of the update's time with large sparse tables)."""
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if any(g.device.type != "cpu" for g in grads):
+        return nn.utils.clip_grad_norm_(parameters, max_norm)
+    total = nn.utils.get_total_norm(grads)
+    if max_norm / (float(total) + 1e-6) < 1.0:  # torch's factor, clamped at 1
+        nn.utils.clip_grads_with_norm_(parameters, max_norm, total)
+    return total
 
 
 def rescale_by_squared_norm_(parameters: Iterable[torch.Tensor] | torch.Tensor) -> torch.Tensor:

@@ -76,5 +76,10 @@ def test_rows_outside_the_table_are_refused():
     sym[0] = 2
     with pytest.raises(ValueError, match="rows .* of a table of 150 rows"):
         embedding_sum(bad, value, table, sym * 50, bias, sym)
-    with pytest.raises(ValueError, match="bias_index outside 0..2"):
+    with pytest.raises(ValueError, match="bias_index 3 outside 0..2"):
         embedding_sum(index, value, table, sym * 50, bias, sym + 1)
+    # padding past a row's last non-zero is never read, whatever index it holds
+    pad = index.clone()
+    value[0, 0] = 1.0
+    value[0, -1], pad[0, -1] = 0.0, 10_000
+    embedding_sum(pad, value, table, sym * 50, bias, sym)

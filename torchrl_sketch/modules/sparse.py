@@ -81,6 +81,20 @@ if HAVE_NUMBA:
                 for c in range(h):
                     o[c] += v * t[c]
 
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _first_bad_row(index, value, offset, rows, bias_index, bias_rows):
+        # the first row that would read outside ``table`` or ``bias`` (-1: none); only the
+        # entries the kernels read (up to each row's last non-zero), in one pass
+        for r in range(index.shape[0]):
+            bad = bias_index[r] < 0 or bias_index[r] >= bias_rows
+            base = offset[r]
+            for k in range(_width(value, r)):
+                j = base + index[r, k]
+                bad |= (j < 0) | (j >= rows)
+            if bad:
+                return r
+        return -1
+
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
     def _scatter_rows(index, value, offset, grad, bias_index, out, out_bias):
         # out[offset[r] + index[r, w]] += value[r, w] * grad[r]; out_bias[bias_index[r]] += grad[r]
@@ -125,16 +139,20 @@ class _EmbeddingSum(torch.autograd.Function):
         return out, out_bias, None, None, None, None
 
 
-def _check_rows(index, offset, rows, bias_index, bias_rows) -> None:
+def _check_rows(index, value, offset, rows, bias_index, bias_rows) -> None:
     """Raises where a row of ``table`` or ``bias`` outside them would be read."""
-    if not index.numel():
+    r = _first_bad_row(index.numpy(), value.numpy(), offset.numpy(), rows, bias_index.numpy(),
+                       bias_rows)  # fmt: skip
+    if r < 0:
         return
-    low, high = int(index.min()) + int(offset.min()), int(index.max()) + int(offset.max())
-    if low < 0 or high >= rows:
-        raise ValueError(f"observation_index + offset reaches rows {low}..{high} of a table of "
-                         f"{rows} rows")  # fmt: skip
-    if int(bias_index.min()) < 0 or int(bias_index.max()) >= bias_rows:
-        raise ValueError(f"bias_index outside 0..{bias_rows - 1}")
+    b = int(bias_index[r])
+    if b < 0 or b >= bias_rows:
+        raise ValueError(f"row {r}: bias_index {b} outside 0..{bias_rows - 1}")
+    width = int((value[r] != 0).nonzero().max()) + 1  # the entries the kernels read
+    read = (index[r, :width] + offset[r]).tolist()
+    raise ValueError(
+        f"row {r}: observation_index + offset reads rows {read} of a table of {rows} rows"
+    )
 
 
 def embedding_sum(
@@ -166,9 +184,14 @@ def embedding_sum(
         off = index.new_zeros(n) if offset is None else offset.reshape(-1).long()
         b = table.new_zeros(1, table.shape[1]) if bias is None else bias.reshape(-1, table.shape[1])
         bi = index.new_zeros(n) if bias_index is None else bias_index.reshape(-1).long()
-        _check_rows(index, off, table.shape[0], bi, b.shape[0])  # the kernels do not check
-        return _EmbeddingSum.apply(table, b, index.contiguous(), value.contiguous(),
-                                   off.contiguous(), bi.contiguous())  # fmt: skip
+        index, value, off, bi = (
+            index.contiguous(),
+            value.contiguous(),
+            off.contiguous(),
+            bi.contiguous(),
+        )
+        _check_rows(index, value, off, table.shape[0], bi, b.shape[0])  # the kernels do not
+        return _EmbeddingSum.apply(table, b, index, value, off, bi)
     if offset is not None:
         index = index + offset.reshape(-1, 1)
     if not (torch.is_grad_enabled() and table.requires_grad):

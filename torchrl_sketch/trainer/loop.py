@@ -16,12 +16,11 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torch import nn
 
 from torchrl_sketch.agents import build_agent
 from torchrl_sketch.objectives import SketchActorCriticLoss
 from torchrl_sketch.objectives.returns import estimate_with_shared_values
-from torchrl_sketch.optim import init_unit_scaling_, rescale_by_squared_norm_
+from torchrl_sketch.optim import clip_grad_norm_, init_unit_scaling_, rescale_by_squared_norm_
 from torchrl_sketch.trainer import checkpoint as ckpt
 from torchrl_sketch.trainer.builders import (
     LinearDecay,
@@ -222,7 +221,7 @@ class Trainer:
                 if self.cfg.optim.rescale == "squared_norm":  # the authors' g * min(1, 1/|g|^2)
                     grad_norm = rescale_by_squared_norm_(self.params).sqrt()
                 else:
-                    grad_norm = nn.utils.clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
+                    grad_norm = clip_grad_norm_(self.params, self.cfg.optim.max_grad_norm)
                 self.optim.step()
         norm = getattr(self.policy, "norm", None)  # running observation statistics, if any:
         if norm is not None:  # updated after the epochs, so each batch trains under its own

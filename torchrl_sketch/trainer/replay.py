@@ -21,6 +21,8 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.objectives import HardUpdate, LossModule
 
+from torchrl_sketch.optim import clip_grad_norm_
+
 __all__ = ["ReplayLearner", "compact"]
 
 
@@ -131,7 +133,7 @@ class ReplayLearner:
                 trainer.check_finite(out)
                 trainer.optim.zero_grad(set_to_none=True)
                 out["loss"].backward()
-                grad = nn.utils.clip_grad_norm_(trainer.params, trainer.cfg.optim.max_grad_norm)
+                grad = clip_grad_norm_(trainer.params, trainer.cfg.optim.max_grad_norm)
                 trainer.optim.step()
                 self.grad_steps += 1
                 self.target.step()  # copies at every target_every-th step
