@@ -45,10 +45,6 @@ __all__ = [
     "AGENT_CONFIGS",
     "make_config",
     "register_configs",
-    "RECIPE_WORLDS",
-    "check_recipe",
-    "check_device",
-    "check_modes",
     "config_dir",
 ]
 
@@ -392,78 +388,6 @@ def make_config(cfg: Mapping | DictConfig | None = None) -> DictConfig:
         raise ConfigError(f"bad config: {err}") from None
     OmegaConf.set_readonly(merged, True)
     return merged
-
-
-# the worlds each recipe of conf/recipe/ is made for
-RECIPE_WORLDS = {
-    "fast": ("craft", "maze"),
-    "faithful": ("craft", "maze"),
-    "slices": ("craft", "maze"),
-    "cliff": ("cliff",),
-}
-
-
-def check_recipe(cfg) -> None:
-    """Refuses a recipe made for another world (``env=cliff`` keeping the crafting recipe's
-    1024 worlds and its losses), naming the recipe to use."""
-    recipe, world = cfg.recipe, cfg.env.name
-    if recipe is None or world in RECIPE_WORLDS.get(recipe, (world,)):
-        return
-    fits = [r for r, worlds in RECIPE_WORLDS.items() if world in worlds]
-    raise ConfigError(
-        f"recipe={recipe} is made for the {' and '.join(RECIPE_WORLDS[recipe])} worlds, not "
-        f"env={world}: add recipe={fits[0] if fits else '<one for ' + world + '>'}"
-        + (f" (recipes for {world}: {fits})" if len(fits) > 1 else "")
-    )
-
-
-def check_modes(cfg) -> None:
-    """Refuses an unknown collector mode, estimator, gradient rescaling or initialisation, an
-    overlap with a collector other than the slices, and a whole-episode collector without the
-    Monte Carlo estimator (or the reverse)."""
-    choices = {
-        "collector.mode": (cfg.collector.mode, ("steps", "torchrl", "episodes")),
-        "loss.estimator": (cfg.loss.estimator, ("gae", "mc")),
-        "optim.rescale": (cfg.optim.rescale, ("norm", "squared_norm")),
-    }
-    if "init" in cfg.agent:
-        choices["agent.init"] = (cfg.agent.init, ("torch", "unit_scaling"))
-    for key, (value, valid) in choices.items():
-        if value not in valid:
-            raise ConfigError(f"{key}={value!r}: expected one of {list(valid)}")
-    if cfg.collector.overlap and cfg.collector.mode != "steps":
-        raise ConfigError(
-            f"collector.overlap=true with collector.mode={cfg.collector.mode}: only the slice "
-            "collector (collector.mode=steps) collects beside the learner"
-        )
-    if (cfg.collector.mode == "episodes") != (cfg.loss.estimator == "mc"):
-        raise ConfigError(
-            f"collector.mode={cfg.collector.mode} with loss.estimator={cfg.loss.estimator}: the "
-            "Monte Carlo estimator reads the whole-episode returns that collector.mode=episodes "
-            "writes, and GAE needs the time order that mode drops; set both or neither"
-        )
-
-
-def check_device(name: str):
-    """The torch device ``name``, or a ``ConfigError`` naming it and what this machine has."""
-    import torch
-
-    try:
-        device = torch.device(name)
-    except (RuntimeError, TypeError) as err:
-        raise ConfigError(
-            f"device={name!r} is not a torch device ({err}); e.g. cpu, cuda:0"
-        ) from None
-    if device.type == "cuda":
-        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
-        if n == 0 or (device.index is not None and device.index >= n):
-            raise ConfigError(
-                f"device={name!r}: this machine has {n} CUDA device(s)"
-                + ("" if n else " (torch.cuda.is_available() is False); use device=cpu")
-            )
-    elif device.type != "cpu" and not getattr(torch, device.type).is_available():
-        raise ConfigError(f"device={name!r}: no {device.type} device on this machine")
-    return device
 
 
 def config_dir() -> str:

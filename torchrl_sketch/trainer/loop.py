@@ -31,7 +31,7 @@ from torchrl_sketch.trainer.builders import (
     make_optimizer,
     make_sketch_env,
 )
-from torchrl_sketch.trainer.config import check_device, check_modes, check_recipe
+from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe
 from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
 from torchrl_sketch.trainer.logging import (
     close_logger,
