@@ -1,7 +1,10 @@
 """Training: typed configuration, builders, the loop, evaluation, checkpoints and logging.
 
 - :mod:`.config`: every option and its default, once (Hydra structured configs);
+- :mod:`.checks`: the start-up checks beyond types (recipe, modes, device);
 - :mod:`.builders`: worlds, sketch envs, optimizer, curriculum, collector from a config;
+- :mod:`.steps`, :mod:`.overlap`, :mod:`.episodes`: the collectors (slices into a reused
+  buffer, the same in a thread beside the learner, whole episodes);
 - :mod:`.loop`: :class:`Trainer`;
 - :mod:`.evaluate`: task completion on fresh worlds;
 - :mod:`.generalize`: zero-shot evaluation on held-out tasks;
