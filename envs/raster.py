@@ -1,17 +1,14 @@
 """RGB frames of batched grid worlds, drawn with tensor indexing (no loop over rows).
 
-Three kinds of pixels: the grid itself (:func:`grid_rgb`, flat colour squares or per-kind
-icons from :func:`kind_icons`), and text (:func:`text_alpha`, :func:`draw_text`) from a glyph
-atlas of matplotlib's bundled DejaVu Sans, rasterised once per size and then drawn for a whole
-batch of strings with one gather. See :mod:`.render` for the grid conventions; :func:`grid_rgb`
-is re-exported there.
+Three kinds of pixels: the grid itself (:func:`grid_rgb`, here: flat colour squares or per-kind
+icons from :func:`kind_icons`, with its agent and inventory strip), the icons and agent sprites
+(:mod:`.raster_icons`), and text (:func:`text_alpha`, :func:`draw_text`, in :mod:`.raster_text`)
+from a glyph atlas of matplotlib's bundled DejaVu Sans, rasterised once per size and then drawn
+for a whole batch of strings with one gather; the public names of both are re-exported here. See
+:mod:`.render` for the grid conventions; :func:`grid_rgb` is re-exported there.
 """
 
 from __future__ import annotations
-
-import functools
-import math
-from collections.abc import Sequence
 
 import torch
 
@@ -21,9 +18,10 @@ from .palette import (
     MARK_COLOR,
     STRIP_COLOR,
     TEXT_COLOR,
-    contrast_text,
     palette,
 )
+from .raster_icons import _MIN_CELL_PX, ICON_SHAPES, _agent_sprites, _darken, kind_icons
+from .raster_text import FONT_CHARS, _blend, draw_text, text_alpha, text_width
 
 __all__ = [
     "FONT_CHARS",
@@ -35,18 +33,8 @@ __all__ = [
     "text_width",
 ]
 
-_GRID_LINE_SCALE = 3  # grid lines are the cell colour times 3/5
-_GRID_LINE_DIV = 5
 _INV_DIGITS = 2  # inventory counts are drawn with at most two digits (capped at 99)
 _INV_MAX_COUNT = 10**_INV_DIGITS - 1
-_MIN_CELL_PX = 4
-_SUPERSAMPLE = 4  # sub-pixels per side when anti-aliasing icon and sprite shapes
-
-#: Cell shapes of :func:`kind_icons`: the whole cell, a tile with a dark rim, a round token on
-#: the floor colour, or a doorway (a coloured rim around floor).
-ICON_SHAPES = ("full", "block", "disc", "frame")
-#: Characters of the glyph atlas (printable ASCII and a few symbols); others draw as ``?``.
-FONT_CHARS = "".join(chr(c) for c in range(32, 127)) + "✓▶×…★→"
 
 # 3x5 bitmap font for the digits 0-9, one string of 5 rows of 3 pixels per digit.
 _DIGIT_ROWS: tuple[tuple[str, ...], ...] = (
@@ -100,316 +88,6 @@ def _digit_font(scale: int, device: torch.device) -> torch.Tensor:
 
 def _color(rgb: tuple[int, int, int], device: torch.device) -> torch.Tensor:
     return torch.tensor(rgb, dtype=torch.uint8, device=device)
-
-
-def _darken(img: torch.Tensor) -> torch.Tensor:
-    return (img.to(torch.int16) * _GRID_LINE_SCALE // _GRID_LINE_DIV).to(torch.uint8)
-
-
-def _coverage(cell_px: int, inside, device: torch.device) -> torch.Tensor:
-    """Anti-aliased coverage ``(..., cell_px, cell_px)`` of ``inside(u, v)`` (cell coords in 0..1).
-
-    ``inside`` gets sub-pixel centres ``u`` (columns, ``(1, n)``) and ``v`` (rows, ``(n, 1)``),
-    ``v = 0`` at the top, and returns a bool mask ``(..., n, n)``.
-    """
-    n = cell_px * _SUPERSAMPLE
-    t = (torch.arange(n, device=device, dtype=torch.float32) + 0.5) / n
-    mask = inside(t[None, :], t[:, None]).float()
-    shape = (*mask.shape[:-2], cell_px, _SUPERSAMPLE, cell_px, _SUPERSAMPLE)
-    return mask.reshape(shape).mean((-3, -1))
-
-
-def _blend(img: torch.Tensor, alpha: torch.Tensor, rgb: torch.Tensor) -> torch.Tensor:
-    """``img`` (uint8 ``(..., 3)``) with ``rgb`` laid over it at coverage ``alpha`` (``(...)``)."""
-    a = alpha[..., None]
-    return (img.float() * (1 - a) + rgb.float() * a).round().to(torch.uint8)
-
-
-def _up_triangle(margin: float):
-    def inside(u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-        half = (0.5 - margin) * (v - margin) / (1.0 - 2.0 * margin)
-        return (v >= margin) & (v <= 1.0 - margin) & ((u - 0.5).abs() <= half)
-
-    return inside
-
-
-def _disc(radius: float):
-    return lambda u, v: (u - 0.5) ** 2 + (v - 0.5) ** 2 <= radius**2
-
-
-def _agent_sprites(cell_px: int, style: str, device: torch.device) -> tuple[torch.Tensor, ...]:
-    """Anti-aliased agent body and white outline, each float ``(4, c, c)`` by direction."""
-    if style == "triangle":
-        body = _coverage(cell_px, _up_triangle(0.2), device)
-        halo = _coverage(cell_px, _up_triangle(0.08), device)
-        bodies = torch.stack([body.flip(0), body, body.t(), body.t().flip(1)])
-        halos = torch.stack([halo.flip(0), halo, halo.t(), halo.t().flip(1)])
-        return bodies, halos
-    body = _coverage(cell_px, _disc(0.3), device).expand(4, -1, -1)
-    return body, _coverage(cell_px, _disc(0.4), device).expand(4, -1, -1)
-
-
-def kind_icons(
-    colors: torch.Tensor,
-    cell_px: int,
-    shapes: Sequence[str],
-    letters: Sequence[str] | None = None,
-    *,
-    background: tuple[int, int, int] | torch.Tensor = BACKGROUND_COLOR,
-) -> torch.Tensor:
-    """One ``cell_px``-pixel icon per kind, plus the empty cell, for :func:`grid_rgb`'s ``icons``.
-
-    Each kind gets its colour in one of :data:`ICON_SHAPES` and, optionally, a character drawn
-    bold in the middle, in black or white (whichever reads better on the colour). Shapes and
-    letters tell kinds apart where colours alone would not (and in print).
-
-    Args:
-        colors: uint8 ``(K, 3)`` kind colours.
-        cell_px: Side of an icon in pixels (at least 4).
-        shapes: ``K`` entries of :data:`ICON_SHAPES`.
-        letters: ``K`` strings of at most one character (``""``: none), or ``None``.
-        background: Floor colour: the empty icon and the ground around ``disc`` and ``frame``;
-            one RGB colour, or uint8 ``(K + 1, 3)``, one per icon.
-
-    Returns:
-        uint8 ``(K + 1, cell_px, cell_px, 3)``; the last icon is the empty cell.
-
-    Raises:
-        ValueError: If the lengths, a shape or a letter are invalid.
-
-    Examples:
-        >>> import torch
-        >>> icons = kind_icons(palette(2), 24, ["full", "disc"], ["", "w"])
-        >>> icons.shape, icons[0, 12, 12].tolist() == palette(2)[0].tolist()
-        (torch.Size([3, 24, 24, 3]), True)
-    """
-    colors = torch.as_tensor(colors)
-    device, k = colors.device, colors.shape[0]
-    if cell_px < _MIN_CELL_PX:
-        raise ValueError(f"cell_px must be >= {_MIN_CELL_PX}, got {cell_px}")
-    letters = [""] * k if letters is None else list(letters)
-    if len(shapes) != k or len(letters) != k:
-        raise ValueError(f"got {len(shapes)} shapes and {len(letters)} letters for {k} colours")
-    bad = [s for s in shapes if s not in ICON_SHAPES]
-    if bad:
-        raise ValueError(f"unknown icon shapes {bad}; expected one of {ICON_SHAPES}")
-    if any(len(ch) > 1 for ch in letters):
-        raise ValueError(f"letters must be single characters or empty, got {letters}")
-    c = cell_px
-    ground = torch.as_tensor(background, dtype=torch.uint8, device=device)
-    floor = ground.expand(k + 1, 3)[:, None, None, :].expand(-1, c, c, -1).clone()
-    rim = max(1, round(c / 10))
-    idx = torch.arange(c, device=device)
-    edge = (idx < rim) | (idx >= c - rim)
-    border = (edge[:, None] | edge[None, :]).float()
-    cover = {
-        "full": torch.ones(c, c, device=device),
-        "block": torch.ones(c, c, device=device),
-        "disc": _coverage(c, _disc(0.4), device),
-        "frame": border,
-    }
-    ring = _coverage(c, _disc(0.4), device) - _coverage(c, _disc(0.4 - 1.5 / c), device)
-    for i, shape in enumerate(shapes):
-        col = colors[i]
-        icon = _blend(floor[i], cover[shape], col)
-        if shape == "block":
-            icon = _blend(icon, border, _darken(col))
-        elif shape == "disc":
-            icon = _blend(icon, ring.clamp(min=0), _darken(col))
-        floor[i] = icon
-    if any(letters):
-        alpha = text_alpha(letters, max(6, round(0.6 * c)), bold=True, device=device)
-        floor[:k] = _blend(floor[:k], _centred(alpha, c), contrast_text(colors)[:, None, None])
-    return floor
-
-
-def _centred(alpha: torch.Tensor, size: int) -> torch.Tensor:
-    """Each coverage map of ``alpha`` (``(N, h, w)``) moved so its ink box is centred in a
-    ``size`` x ``size`` square, ``(N, size, size)``."""
-    n, h, w = alpha.shape
-    dev = alpha.device
-
-    def span(ink: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
-        pos = torch.arange(length, device=dev)
-        first = torch.where(ink, pos, length).min(-1).values
-        last = torch.where(ink, pos, -1).max(-1).values
-        return first.clamp(max=last), last - first.clamp(max=last) + 1
-
-    y0, hy = span(alpha.amax(2) > 0.05, h)
-    x0, wx = span(alpha.amax(1) > 0.05, w)
-    grid = torch.arange(size, device=dev)
-    src_r = grid[None] - (size - hy[:, None]) // 2 + y0[:, None]  # (N, size)
-    src_c = grid[None] - (size - wx[:, None]) // 2 + x0[:, None]
-    ok = ((src_r >= 0) & (src_r < h))[:, :, None] & ((src_c >= 0) & (src_c < w))[:, None, :]
-    out = alpha[
-        torch.arange(n, device=dev)[:, None, None],
-        src_r.clamp(0, h - 1)[:, :, None],
-        src_c.clamp(0, w - 1)[:, None, :],
-    ]
-    return out * ok
-
-
-# --------------------------------------------------------------------------- text
-
-
-@functools.lru_cache(maxsize=32)
-def _font(px: int, bold: bool) -> tuple[torch.Tensor, tuple[float, ...], int]:
-    """Glyph atlas of DejaVu Sans at ``px`` pixels per em: coverage ``(n, h, cell)``, advances.
-
-    Glyph ``i`` of :data:`FONT_CHARS` has its origin at column ``pad`` of its cell and its
-    baseline a descent above the cell's bottom; rasterised once with matplotlib's Agg
-    (imported here, so that only drawing text pays for importing matplotlib).
-    """
-    import numpy as np
-    from matplotlib import font_manager, ft2font
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.transforms import IdentityTransform
-
-    path = font_manager.findfont(
-        font_manager.FontProperties(family="DejaVu Sans", weight="bold" if bold else "normal"),
-        fallback_to_default=True,
-    )
-    face = ft2font.FT2Font(path)
-    face.set_size(px, 72)
-    advances = tuple(face.load_char(ord(ch)).linearHoriAdvance / 65536 for ch in FONT_CHARS)
-    em = face.units_per_EM
-    ascent, descent = math.ceil(face.ascender / em * px), math.ceil(-face.descender / em * px)
-    pad = 1 + px // 8
-    cell = math.ceil(max(advances)) + 2 * pad
-    h = ascent + descent + 1
-    width = cell * len(FONT_CHARS)
-    fig = Figure(figsize=(width / 72, h / 72), dpi=72)
-    canvas = FigureCanvasAgg(fig)
-    prop = font_manager.FontProperties(fname=path, size=px)
-    for i, ch in enumerate(FONT_CHARS):
-        fig.text(i * cell + pad, descent, ch, fontproperties=prop, transform=IdentityTransform())
-    canvas.draw()
-    ink = 1.0 - np.asarray(canvas.buffer_rgba())[..., 0].astype(np.float32) / 255.0
-    atlas = torch.zeros(h, width)
-    rows, cols = min(h, ink.shape[0]), min(width, ink.shape[1])
-    atlas[:rows, :cols] = torch.from_numpy(ink[:rows, :cols].copy())
-    return atlas.reshape(h, len(FONT_CHARS), cell).permute(1, 0, 2).contiguous(), advances, pad
-
-
-_CHAR_INDEX = {ch: i for i, ch in enumerate(FONT_CHARS)}
-
-
-def _layout(text: str, px: int, bold: bool, max_width: int | None) -> tuple[list[int], list[int]]:
-    """Atlas indices and pen positions of ``text``, cut with an ellipsis to fit ``max_width``."""
-    advances = _font(px, bold)[1]
-    idx = [_CHAR_INDEX.get(ch, _CHAR_INDEX["?"]) for ch in text]
-    pens, x = [], 0.0
-    for i in idx:
-        pens.append(round(x))
-        x += advances[i]
-    if max_width is not None and x > max_width:
-        dots = _CHAR_INDEX["…"]
-        while idx and pens[-1] + advances[idx[-1]] + advances[dots] > max_width:
-            idx.pop()
-            pens.pop()
-        pens.append(round(pens[-1] + advances[idx[-1]]) if idx else 0)
-        idx.append(dots)
-    return idx, pens
-
-
-def text_width(text: str, px: int, *, bold: bool = False) -> int:
-    """Width in pixels of ``text`` drawn at ``px`` pixels per em (see :func:`text_alpha`)."""
-    advances = _font(px, bold)[1]
-    return math.ceil(sum(advances[_CHAR_INDEX.get(ch, _CHAR_INDEX["?"])] for ch in text))
-
-
-def text_alpha(
-    strings: Sequence[str],
-    px: int,
-    *,
-    bold: bool = False,
-    max_width: int | None = None,
-    device: torch.device | str | None = None,
-) -> torch.Tensor:
-    """Coverage of each string drawn from ``x = 0``, float ``(N, h, W)`` in ``0..1``.
-
-    All strings are drawn with one gather from the glyph atlas (DejaVu Sans, bundled with
-    matplotlib). ``h`` is the font's line height (ascent + descent); ``W`` is the width of the
-    widest string, at most ``max_width``: strings wider than that end in an ellipsis.
-
-    Args:
-        strings: The texts; characters outside :data:`FONT_CHARS` draw as ``?``.
-        px: Font size in pixels per em (at least 6).
-        bold: Use the bold face.
-        max_width: Width to cut the strings to, in pixels.
-        device: Device of the result (default CPU).
-
-    Returns:
-        A float tensor ``(len(strings), h, W)``.
-
-    Examples:
-        >>> a = text_alpha(["Hi", ""], 16)
-        >>> a.shape[0], bool(a[0].max() > 0.9), bool(a[1].max() == 0)
-        (2, True, True)
-    """
-    if px < 6:
-        raise ValueError(f"font size px must be >= 6, got {px}")
-    atlas, advances, pad = _font(px, bold)
-    atlas = atlas.to(device)
-    _, h, cell = atlas.shape
-    laid = [_layout(s, px, bold, max_width) for s in strings]
-    width = max([0] + [p[-1] + math.ceil(advances[i[-1]]) for i, p in laid if i])
-    width = width if max_width is None else min(width, max_width)
-    n, length = len(laid), max([1] + [len(i) for i, _ in laid])
-    idx = torch.full((n, length), _CHAR_INDEX[" "], dtype=torch.long)
-    pen = torch.zeros(n, length, dtype=torch.long)
-    for r, (i, p) in enumerate(laid):
-        idx[r, : len(i)], pen[r, : len(p)] = torch.tensor(i, dtype=torch.long), torch.tensor(p)
-    idx, pen = idx.to(atlas.device), pen.to(atlas.device)
-    # Glyph column j of a character at pen x lands on column x - pad + j; shifted by pad here.
-    cols = pen[..., None] + torch.arange(cell, device=atlas.device)  # (N, L, cell)
-    rows = torch.arange(n, device=atlas.device)[:, None, None].expand_as(cols)
-    out = torch.zeros(n, width + cell + pad, h, device=atlas.device)
-    out.index_put_((rows, cols), atlas[idx].transpose(-1, -2), accumulate=True)
-    return out[:, pad : pad + width].transpose(1, 2).clamp(max=1.0)
-
-
-def draw_text(
-    canvas: torch.Tensor,
-    strings: Sequence[str],
-    y: int,
-    x: int,
-    px: int,
-    color: tuple[int, int, int] | torch.Tensor = TEXT_COLOR,
-    *,
-    bold: bool = False,
-    max_width: int | None = None,
-) -> torch.Tensor:
-    """Draw ``strings[b]`` on ``canvas[b]`` (uint8 ``(B, H, W, 3)``, in place) with its top at row
-    ``y`` and its pen starting at column ``x``, clipped to the canvas.
-
-    Args:
-        canvas: The images, modified in place.
-        strings: One text per image (``""`` draws nothing).
-        y: Top row of the text line (its height is the font's line height).
-        x: Left column.
-        px: Font size in pixels per em.
-        color: One RGB colour, or uint8 ``(B, 3)`` colours, one per image.
-        bold: Use the bold face.
-        max_width: Cut the texts (with an ellipsis) to this many pixels; default the canvas edge.
-
-    Returns:
-        ``canvas``.
-    """
-    if len(strings) != canvas.shape[0]:
-        raise ValueError(f"got {len(strings)} strings for {canvas.shape[0]} images")
-    room = canvas.shape[2] - x
-    width = room if max_width is None else min(max_width, room)
-    if width <= 0 or not any(strings):
-        return canvas
-    alpha = text_alpha(strings, px, bold=bold, max_width=width, device=canvas.device)
-    h, width = min(alpha.shape[1], canvas.shape[1] - y), alpha.shape[2]
-    rgb = torch.as_tensor(color, dtype=torch.uint8, device=canvas.device)
-    rgb = rgb[:, None, None, :] if rgb.dim() == 2 else rgb
-    region = canvas[:, y : y + h, x : x + width]
-    canvas[:, y : y + h, x : x + width] = _blend(region, alpha[:, :h], rgb)
-    return canvas
 
 
 # --------------------------------------------------------------------------- grid_rgb
