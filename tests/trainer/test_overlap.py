@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 from torchrl.modules import ProbabilisticActor
 from torchrl_sketch.envs import CraftEnv
 
@@ -20,7 +21,7 @@ def _setup(n=6, buffers=2):
     env = SketchEnv(CraftEnv(batch_size=[n], seed=0, emit_index=True), max_steps=12)
     torch.manual_seed(0)
     actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, first_layer="sparse"))
-    return OverlapCollector(StepCollector(env, actor, 30, buffers=buffers), actor, seed=5), actor
+    return OverlapCollector(StepCollector(env, actor, 5 * n, buffers=buffers), actor, seed=5), actor
 
 
 def _log_probs(actor, batch):
@@ -62,6 +63,22 @@ def test_the_copy_samples_from_its_own_generator_whatever_the_global_one_does():
     torch.manual_seed(2)  # another global stream: the same actions
     y = b.next_batch().clone()
     assert torch.equal(x["action"], y["action"])
+
+
+def test_the_thread_leaves_the_callers_interaction_mode_alone():
+    # tensordict's interaction mode is process-wide: a thread entering and leaving its own
+    # would flip an evaluation running in the caller's thread to another mode
+    col, _ = _setup(n=64)
+    col.next_batch()
+    seen = set()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        col.prefetch()
+        while col._thread.is_alive():
+            seen.add(exploration_type())
+        col.next_batch()
+        seen.add(exploration_type())
+    assert seen == {ExplorationType.DETERMINISTIC}
+    assert col.collector.exploration_type is None
 
 
 def test_errors_are_clear_and_the_threads_exception_reaches_the_caller():

@@ -38,7 +38,10 @@ class OverlapCollector:
 
     Args:
         collector: the slice collector (built with ``buffers=2``: the batch being trained on
-            stays intact while the next one fills the other buffer).
+            stays intact while the next one fills the other buffer). Its policy becomes the
+            copy, which always samples, and it no longer sets the interaction mode: that mode
+            is process-wide, and the thread would change it under an evaluation in the
+            caller's thread.
         actor: the learner's actor (a :class:`CategoricalActor`); the thread samples from a
             copy of it, refreshed at each :meth:`prefetch`.
         seed: seed of the copy's action generator.
@@ -77,6 +80,7 @@ class OverlapCollector:
         self.collector, self.actor = collector, actor
         self.copy = actor.sampling_copy(seed)
         collector.policy = self.copy
+        collector.exploration_type = None  # the copy samples whatever the mode
         self._source = [*actor.parameters(), *actor.buffers()]
         self._target = [*self.copy.parameters(), *self.copy.buffers()]
         self._thread: threading.Thread | None = None

@@ -13,6 +13,7 @@ next batch overwrites it (clone it to keep it), or, with ``buffers=2``, the one 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from contextlib import nullcontext
 
 import torch
 from tensordict import TensorDictBase
@@ -35,7 +36,10 @@ class StepCollector:
         policy: the actor, called under ``torch.no_grad`` on each step's root entries.
         frames_per_batch: transitions per batch, a multiple of ``n_envs``.
         exclude: entries not to store (root keys; their ``"next"`` twins are dropped too).
-        exploration_type: the policy's interaction mode (sampling, as TorchRL's ``Collector``).
+        exploration_type: the policy's interaction mode (sampling, as TorchRL's ``Collector``);
+            None leaves it as it is (a policy that fixes its own, in a thread: tensordict's
+            interaction mode is process-wide, and setting it here would change another
+            thread's).
         buffers: buffers to take turns (2: a batch stays intact while the next is collected,
             as :class:`~torchrl_sketch.trainer.overlap.OverlapCollector` needs).
 
@@ -56,7 +60,7 @@ class StepCollector:
         policy: TensorDictModuleBase,
         frames_per_batch: int,
         exclude: Iterable[NestedKey] = (),
-        exploration_type: ExplorationType = ExplorationType.RANDOM,
+        exploration_type: ExplorationType | None = ExplorationType.RANDOM,
         buffers: int = 1,
     ) -> None:
         self.n_envs = worlds_of(env, "StepCollector")
@@ -130,7 +134,8 @@ class StepCollector:
     def next_batch(self) -> TensorDictBase:
         """The next ``T`` steps of every world, as a ``(n_envs, T)`` TensorDict (the buffer)."""
         td, turn = self._td, self._turn
-        with set_exploration_type(self.exploration_type):
+        mode = self.exploration_type
+        with nullcontext() if mode is None else set_exploration_type(mode):
             for t in range(self.steps):
                 out, td = self.env.step_and_maybe_reset(self.policy(td))
                 if not self._buffers:
