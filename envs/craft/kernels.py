@@ -187,11 +187,13 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
     n = rows.numel()
     out = {"observation": torch.empty(n, env.obs_dim, dtype=env.obs_dtype)}
     if env.emit_index:
-        out["observation_index"] = torch.empty(n, env.index_width, dtype=torch.long)
+        out["observation_index"] = torch.empty(n, env.index_width, dtype=env.index_dtype)
         out["observation_value"] = torch.empty(n, env.index_width, dtype=torch.float32)
     copy = {k: torch.empty_like(v) for k, v in out.items()} if spare else out
     if n:
-        no_index = np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0), dtype=np.float32)
+        # placeholders of the index's own dtype: one compiled signature either way
+        no_index = (torch.empty(0, 0, dtype=env.index_dtype).numpy(),
+                    np.zeros((0, 0), dtype=np.float32))  # fmt: skip
         index, value = (
             (out["observation_index"].numpy(), out["observation_value"].numpy())
             if env.emit_index

@@ -19,9 +19,9 @@ rules' channel order:
 - ``[1000, 1020)`` inventory counts; ``[1020, 1024)`` facing one-hot.
 
 With ``emit_index=True`` the observation also holds its non-zero entries, so that a sparse
-first layer reads them instead of searching the dense row: ``"observation_index"`` (long
-``(B, W)``, per row the columns of the non-zeros of ``"observation"`` in ascending order, then
-0 up to ``W``) and ``"observation_value"`` (float32 ``(B, W)``, their values, 0 for padding).
+first layer reads them instead of searching the dense row: ``"observation_index"`` (int16
+``(B, W)``, int32 for a task file with more than 32767 features; per row the columns of the
+non-zeros of ``"observation"`` in ascending order, then 0 up to ``W``) and ``"observation_value"`` (float32 ``(B, W)``, their values, 0 for padding).
 ``W = env.index_width`` bounds the non-zeros of a row: 25 local cells, one coarse feature per
 interior cell, the border ring's coarse features, the K inventory counts and the facing.
 """
@@ -129,6 +129,9 @@ class CraftEnv(GridViews, TaskWorld):
         self.emit_index = bool(emit_index)
         # non-zeros of a row: local cells, interior cells, the ring, inventory counts, facing
         self.index_width = 25 + self.n_interior + self._ring_feat.shape[1] + K + 1
+        # the smallest integer type that holds every column: a quarter of long's bytes to
+        # write, copy into batches and gather into minibatches
+        self.index_dtype = torch.int16 if self.obs_dim <= 2**15 else torch.int32
         B, dev = self.num_envs, self.device
         self._all_rows = torch.arange(B, device=dev)
         self._no_mask = torch.zeros(1, dtype=torch.bool)  # stands for active=None in the kernel
@@ -165,7 +168,7 @@ class CraftEnv(GridViews, TaskWorld):
         if self.emit_index:
             W = self.index_width
             specs["observation_index"] = Bounded(
-                0, self.obs_dim - 1, (*B, W), dtype=torch.long, device=dev
+                0, self.obs_dim - 1, (*B, W), dtype=self.index_dtype, device=dev
             )
             specs["observation_value"] = Unbounded((*B, W), dtype=torch.float32, device=dev)
         return specs
@@ -208,7 +211,7 @@ class CraftEnv(GridViews, TaskWorld):
         valid = key < D
         index = torch.where(valid, key, 0)
         value = torch.where(valid, obs.gather(1, index).float(), 0.0)
-        return {"observation_index": index, "observation_value": value}
+        return {"observation_index": index.to(self.index_dtype), "observation_value": value}
 
     def observe_with_spares(self):  # only asked for where spares_useful (numba)
         return kernels.observe(self, None, spare=True)

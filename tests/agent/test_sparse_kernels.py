@@ -83,3 +83,18 @@ def test_rows_outside_the_table_are_refused():
     value[0, 0] = 1.0
     value[0, -1], pad[0, -1] = 0.0, 10_000
     embedding_sum(pad, value, table, sym * 50, bias, sym)
+
+
+def test_narrow_indices_give_the_same_rows_and_other_dtypes_are_refused():
+    index, value, sym, table, bias, grad = _batch()
+    out = embedding_sum(index, value, table, sym * 50, bias, sym)
+    out.backward(grad)
+    wide = table.grad.clone()
+    table.grad = None
+    for dtype in (torch.int16, torch.int32):  # the crafting world emits int16
+        narrow = embedding_sum(index.to(dtype), value, table, sym * 50, bias, sym)
+        narrow.backward(grad)
+        assert torch.equal(narrow, out) and torch.equal(table.grad, wide)
+        table.grad = None
+    with pytest.raises(ValueError, match="dtype torch.float32: expected one of"):
+        embedding_sum(index.float(), value, table, sym * 50, bias, sym)

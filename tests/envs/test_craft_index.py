@@ -17,7 +17,7 @@ KEYS = ("observation", "observation_index", "observation_value")
 
 def dense_from_index(index: torch.Tensor, value: torch.Tensor, dim: int) -> torch.Tensor:
     """Scatters ``(index, value)`` rows back into dense float32 rows of width ``dim``."""
-    return torch.zeros(index.shape[0], dim).scatter_add_(1, index, value)
+    return torch.zeros(index.shape[0], dim).scatter_add_(1, index.long(), value)
 
 
 def check_index(env: CraftEnv, td: TensorDict) -> None:
@@ -25,7 +25,7 @@ def check_index(env: CraftEnv, td: TensorDict) -> None:
     obs = td["observation"].reshape(-1, env.obs_dim)
     index = td["observation_index"].reshape(-1, env.index_width)
     value = td["observation_value"].reshape(-1, env.index_width)
-    assert index.dtype == torch.long and value.dtype == torch.float32
+    assert index.dtype == env.index_dtype == torch.int16 and value.dtype == torch.float32
     assert torch.equal(dense_from_index(index, value, env.obs_dim), obs.float())
     nnz = (obs != 0).sum(1)
     assert int(nnz.max()) <= env.index_width
@@ -34,7 +34,7 @@ def check_index(env: CraftEnv, td: TensorDict) -> None:
     assert torch.equal(value != 0, used)  # the non-zeros first, then padding
     assert (index[~used] == 0).all()
     rows, cols = obs.nonzero(as_tuple=True)
-    assert torch.equal(index[used], cols)  # nonzero()'s order: by row, columns ascending
+    assert torch.equal(index[used].long(), cols)  # nonzero()'s order: by row, columns ascending
     assert torch.equal(value[used], obs[rows, cols].float())
 
 

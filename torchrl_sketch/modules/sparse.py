@@ -1,8 +1,8 @@
 """First layers computed from the non-zero features a world emits.
 
 The crafting world's 1024 features hold about 30 non-zeros per row. With ``emit_index`` the
-world writes them itself, as ``"observation_index"`` (long ``(N, W)``: the columns of a row's
-non-zeros, ascending, then padding with column 0) and ``"observation_value"`` (float ``(N,
+world writes them itself, as ``"observation_index"`` (integer ``(N, W)``, int16 from the
+crafting world: the columns of a row's non-zeros, ascending, then padding with column 0) and ``"observation_value"`` (float ``(N,
 W)``: their values, 0 for padding). A linear layer over the dense row is then a sum of ``W``
 weight rows, each scaled by its value: the same function at a fraction of the cost, and
 padding adds exactly zero.
@@ -37,6 +37,9 @@ FEATURE_KEYS = {
     "sparse": ("observation_index", "observation_value"),
 }
 
+# index dtypes the kernels read as they are (int16: the crafting world's)
+_INDEX_DTYPES = (torch.int16, torch.int32, torch.int64)
+
 # below this many rows a chunk of the forward pass costs more to hand out than it saves
 _MIN_ROWS = 512
 
@@ -52,8 +55,13 @@ def _rows(index: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch
             f"observation_index {tuple(index.shape)} and observation_value "
             f"{tuple(value.shape)} must have the same shape"
         )
+    if index.dtype not in _INDEX_DTYPES:
+        raise ValueError(
+            f"observation_index has dtype {index.dtype}: expected one of "
+            f"{[str(d) for d in _INDEX_DTYPES]}"
+        )
     w = index.shape[-1]
-    return index.reshape(-1, w).long(), value.reshape(-1, w).float()
+    return index.reshape(-1, w), value.reshape(-1, w).float()
 
 
 if HAVE_NUMBA:
@@ -181,9 +189,13 @@ def embedding_sum(
         and (bias is None or bias.dtype == torch.float32)
     )
     if fast:
-        off = index.new_zeros(n) if offset is None else offset.reshape(-1).long()
+        off = torch.zeros(n, dtype=torch.long) if offset is None else offset.reshape(-1).long()
         b = table.new_zeros(1, table.shape[1]) if bias is None else bias.reshape(-1, table.shape[1])
-        bi = index.new_zeros(n) if bias_index is None else bias_index.reshape(-1).long()
+        bi = (
+            torch.zeros(n, dtype=torch.long)
+            if bias_index is None
+            else bias_index.reshape(-1).long()
+        )
         index, value, off, bi = (
             index.contiguous(),
             value.contiguous(),
@@ -192,6 +204,7 @@ def embedding_sum(
         )
         _check_rows(index, value, off, table.shape[0], bi, b.shape[0])  # the kernels do not
         return _EmbeddingSum.apply(table, b, index, value, off, bi)
+    index = index.long()  # embedding_bag reads int32 or int64 only
     if offset is not None:
         index = index + offset.reshape(-1, 1)
     if not (torch.is_grad_enabled() and table.requires_grad):
