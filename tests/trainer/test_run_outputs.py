@@ -224,3 +224,11 @@ def test_resume_auto_continues_the_run_folder_and_refuses_another_config(tmp_pat
         Trainer(small_cfg(loss={"gamma": 0.5}, **auto), run_dir=tmp_path)
     with pytest.raises(ValueError, match="needs a run folder"):
         Trainer(small_cfg(**auto))
+    # a checkpoint written before an option existed resumes while the option is at its default
+    path = tmp_path / "checkpoint.pt"
+    state = torch.load(path, weights_only=True)
+    del state["config"]["collector"]["overlap"]
+    torch.save(state, path)
+    assert Trainer(small_cfg(collector={"max_updates": 4}, **auto), run_dir=tmp_path).updates == 4
+    with pytest.raises(CheckpointError, match=r"collector.overlap: None -> True"):
+        Trainer(small_cfg(collector={"max_updates": 4, "overlap": True}, **auto), run_dir=tmp_path)

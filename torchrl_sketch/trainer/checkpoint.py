@@ -91,18 +91,29 @@ RESUMABLE_CHANGES = ("checkpoint.resume", "collector.max_minutes", "collector.ma
 
 def check_same_config(path: str | Path, cfg) -> None:
     """Refuses to resume the checkpoint at ``path`` under a config that differs from the one it
-    was trained with (beyond :data:`RESUMABLE_CHANGES`), naming every differing entry."""
+    was trained with (beyond :data:`RESUMABLE_CHANGES`), naming every differing entry. An
+    option the checkpoint's config does not have yet (added since) counts at its default."""
+    from torchrl_sketch.trainer.config import make_config
     from torchrl_sketch.trainer.logging import flat_config
 
     state = torch.load(path, weights_only=True, map_location="cpu")
     if state.get("config") is None:
         return  # an older checkpoint: nothing to compare
     old, new = flat_config(state["config"]), flat_config(cfg)
+    # an option added since the checkpoint was written is no change at its default (the run
+    # was trained with what the default does)
+    default = flat_config(make_config({"env": {"name": cfg.env.name},
+                                       "agent": {"name": cfg.agent.name}}))  # fmt: skip
 
     def kept(key: str) -> bool:
         return not any(key == k or key.startswith(k + ".") for k in RESUMABLE_CHANGES)
 
-    diff = sorted(k for k in old.keys() | new.keys() if kept(k) and old.get(k) != new.get(k))
+    def differs(key: str) -> bool:
+        if key not in old and key in default:
+            return new.get(key) != default[key]
+        return old.get(key) != new.get(key)
+
+    diff = sorted(k for k in old.keys() | new.keys() if kept(k) and differs(k))
     if diff:
         shown = ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:8])
         raise CheckpointError(
