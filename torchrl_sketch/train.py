@@ -4,7 +4,8 @@ Config groups live in ``conf/`` (env, agent, loss, optim, curriculum, collector,
 recipe) over the schemas of :mod:`torchrl_sketch.trainer.config`. Each run writes its outputs
 (checkpoint, learning curve, logs, ``final.json`` and ``result.json``) to Hydra's run
 folder; ``checkpoint.resume=auto`` continues the run folder's own run (a sweep's jobs resume
-where an earlier call stopped).
+where an earlier call stopped), and a run that already ended at its budget with its
+``result.json`` written is left as it is (no second final evaluation, no call counted).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from omegaconf import DictConfig
 from torchrl_sketch.perf import tune_malloc
 from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.config import config_dir
+from torchrl_sketch.trainer.logging import close_logger
 
 CONF = config_dir()
 
@@ -47,11 +49,27 @@ def write_result(trainer: Trainer, summary: dict, final: dict, path: Path) -> Pa
     return path
 
 
+def finished_result(trainer: Trainer, path: Path) -> dict | None:
+    """The result file at ``path`` if ``trainer`` resumed a run that had already ended at its
+    budget and written it (same updates and env steps), else None."""
+    if not (trainer.budget_spent() and path.is_file()):
+        return None
+    result = json.loads(path.read_text())
+    same = (result.get("updates"), result.get("frames")) == (trainer.updates, trainer.frames)
+    return result if same and result.get("final") is not None else None
+
+
 @hydra.main(config_path=CONF, config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     tune_malloc()
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     trainer = Trainer(cfg, run_dir=run_dir, progress=True)
+    done = finished_result(trainer, run_dir / "result.json")
+    if done is not None:  # a sweep's rerun: nothing to train, the final evaluation is written
+        close_logger(trainer.logger)
+        print(f"the run in {run_dir} ended at its budget ({trainer.updates} updates, "
+              f"{trainer.calls} calls); its result.json is left as it is")  # fmt: skip
+        return done["final"]["completion"]
     summary = trainer.train()
     final = trainer.finish()  # evaluated, plotted, logged, written to final.json
     write_result(trainer, summary, final, run_dir / "result.json")

@@ -152,6 +152,11 @@ def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     run = read(results / "modular_seed0.json")
     assert (run["updates"], run["calls"], run["frames"]) == (4, 2, 4 * 800)
     assert [r["update"] for r in run["curve"]] == [2, 4]
+    # the same command again: the run ended at its budget and is left as it is
+    result = runs / "modular_seed0" / "result.json"
+    written = result.read_bytes()
+    main(["fig4c", *SMOKE, "--root", str(root), "collector.max_updates=4"])
+    assert result.read_bytes() == written and read(results / "modular_seed0.json")["calls"] == 2
 
 
 def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):

@@ -251,6 +251,10 @@ class Trainer:
             or (c.max_minutes is not None and self.elapsed >= 60 * c.max_minutes)
         )
 
+    def budget_spent(self) -> bool:
+        """Whether a stop criterion holds already (a run resumed at the end of its budget)."""
+        return self._done()
+
     def evaluate(self, **kwargs) -> torch.Tensor:
         """Per-task completion now, on fresh worlds, without touching the training RNG streams;
         ``kwargs`` go to :func:`~torchrl_sketch.trainer.evaluate.evaluate` (``progress``,
