@@ -2,10 +2,10 @@
 
 The crafting world's 1024 features hold about 30 non-zeros per row. With ``emit_index`` the
 world writes them itself, as ``"observation_index"`` (integer ``(N, W)``, int16 from the
-crafting world: the columns of a row's non-zeros, ascending, then padding with column 0) and ``"observation_value"`` (float ``(N,
-W)``: their values, 0 for padding). A linear layer over the dense row is then a sum of ``W``
-weight rows, each scaled by its value: the same function at a fraction of the cost, and
-padding adds exactly zero.
+crafting world: the columns of a row's non-zeros, ascending, then padding with column 0) and
+``"observation_value"`` (float ``(N, W)``: their values, 0 for padding). A linear layer over
+the dense row is then a sum of ``W`` weight rows, each scaled by its value: the same function
+at a fraction of the cost, and padding adds exactly zero.
 
 :func:`embedding_sum` computes it with two compiled kernels (numba) that skip the padding: the
 forward pass sums each row's weight rows (rows split over the torch threads), the backward pass
@@ -196,12 +196,8 @@ def embedding_sum(
             if bias_index is None
             else bias_index.reshape(-1).long()
         )
-        index, value, off, bi = (
-            index.contiguous(),
-            value.contiguous(),
-            off.contiguous(),
-            bi.contiguous(),
-        )
+        # off and bi are contiguous already (torch.zeros, or a reshape(-1))
+        index, value = index.contiguous(), value.contiguous()
         _check_rows(index, value, off, table.shape[0], bi, b.shape[0])  # the kernels do not
         return _EmbeddingSum.apply(table, b, index, value, off, bi)
     index = index.long()  # embedding_bag reads int32 or int64 only

@@ -94,10 +94,6 @@ class OverlapCollector:
     def env(self):
         return self.collector.env
 
-    @property
-    def frames_per_batch(self) -> int:
-        return self.collector.frames_per_batch
-
     # ------------------------------------------------------------------ the thread
     def _refresh(self) -> None:
         with torch.no_grad():
