@@ -216,7 +216,8 @@ def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclu
     ``collector.overlap``, in a thread beside the learner:
     :class:`~torchrl_sketch.trainer.overlap.OverlapCollector`); ``torchrl`` the same
     slices through TorchRL's single-process ``Collector``; ``episodes`` the whole-episode
-    collector of the authors' trainer."""
+    collector of the authors' trainer; ``distributed`` the slices on Ray workers
+    (:class:`~torchrl_sketch.trainer.distributed.DistributedCollector`)."""
     mode = "steps" if cfg is None else cfg.collector.mode
     if mode == "episodes":
         return EpisodeCollector(env, actor, frames_per_batch, gamma=cfg.loss.gamma,
@@ -226,6 +227,10 @@ def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclu
         return OverlapCollector(steps, actor, seed=cfg.seed + 104_729)
     if mode == "steps":
         return StepCollector(env, actor, frames_per_batch, exclude=exclude)
+    if mode == "distributed":
+        from torchrl_sketch.trainer.distributed import DistributedCollector  # Ray: optional
+
+        return DistributedCollector(env, actor, frames_per_batch, cfg, exclude=exclude)
     return Collector(
         env, actor, frames_per_batch=frames_per_batch, total_frames=-1,
         auto_register_policy_transforms=False,

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from torchrl_sketch.modules.critic import value_group
+from torchrl_sketch.trainer.distributed import DistributedCollector
 from torchrl_sketch.trainer.overlap import OverlapCollector
 
 __all__ = [
@@ -53,11 +54,17 @@ def identity(trainer) -> dict[str, Any]:
     }
 
 
+def holds_state(collector) -> bool:
+    """Whether ``collector`` holds state of its own that a checkpoint stores (a batch collected
+    ahead, or the worlds of its workers) beside the learner's env."""
+    return isinstance(collector, (OverlapCollector, DistributedCollector))
+
+
 def trainer_state(trainer) -> dict[str, Any]:
     """The trainer's whole state (what a checkpoint file holds)."""
-    # first: an overlapping collector waits for its batch in flight, which steps the worlds
-    overlap = isinstance(trainer.collector, OverlapCollector)
-    collector = trainer.collector.state_dict() if overlap else None
+    # first: an overlapping collector waits for its batch in flight, which steps the worlds;
+    # a distributed one holds its worlds on the workers
+    collector = trainer.collector.state_dict() if holds_state(trainer.collector) else None
     return {
         **identity(trainer),
         "collector": collector,
@@ -83,10 +90,10 @@ def trainer_state(trainer) -> dict[str, Any]:
 
 
 # config entries a resumed run may change between calls: its budget (a longer run continues a
-# shorter one), the thread count, logging
+# shorter one), the thread count, logging, the Ray cluster's address
 RESUMABLE_CHANGES = ("checkpoint.resume", "collector.max_minutes", "collector.max_updates",
                      "collector.max_frames", "collector.max_episodes", "threads", "logger",
-                     "eval.final_minutes")  # fmt: skip
+                     "eval.final_minutes", "collector.ray_address")  # fmt: skip
 
 
 def check_same_config(path: str | Path, cfg) -> None:
@@ -208,8 +215,8 @@ def load_into(trainer, path: str | Path) -> None:
     trainer.curriculum.load_state_dict(state["curriculum"])
     torch.set_rng_state(state["torch_rng"])
     trainer.collector.reset(restore=state["env"])
-    if state.get("collector") is not None and isinstance(trainer.collector, OverlapCollector):
-        trainer.collector.load_state_dict(state["collector"])  # the batch collected ahead
+    if state.get("collector") is not None and holds_state(trainer.collector):
+        trainer.collector.load_state_dict(state["collector"])  # a batch ahead, workers' worlds
     c = state["counters"]
     trainer.updates, trainer.frames = c["updates"], c["frames"]
     trainer.episodes, trainer.elapsed = c["episodes"], c["elapsed"]

@@ -37,7 +37,7 @@ def check_modes(cfg) -> None:
     overlap with a collector other than the slices, and a whole-episode collector without the
     Monte Carlo estimator (or the reverse)."""
     choices = {
-        "collector.mode": (cfg.collector.mode, ("steps", "torchrl", "episodes")),
+        "collector.mode": (cfg.collector.mode, ("steps", "torchrl", "episodes", "distributed")),
         "loss.estimator": (cfg.loss.estimator, ("gae", "mc")),
         "optim.rescale": (cfg.optim.rescale, ("norm", "squared_norm")),
     }

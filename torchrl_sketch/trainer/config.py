@@ -273,9 +273,15 @@ class CollectorConfig:
 
     frames_per_batch: int = 2000  # D transitions per update
     # steps: slices of the running worlds | torchrl: the same through TorchRL's Collector |
-    # episodes: whole episodes in lockstep until D transitions (the authors'; loss.estimator=mc)
+    # episodes: whole episodes in lockstep until D transitions (the authors'; loss.estimator=mc) |
+    # distributed: the slices on Ray workers (pip install 'torchrl-sketch[distributed]')
     mode: str = "steps"
     overlap: bool = False  # steps: collect the next batch in a thread while this one trains
+    workers: int = 2  # distributed: Ray workers, each stepping n_envs / workers of the worlds
+    worker_cpus: float = 1.0  # distributed: Ray CPUs reserved per worker
+    # distributed: an existing Ray cluster ("auto": the one `ray start` made on this node, or
+    # ray://host:10001); None: start Ray on this machine
+    ray_address: str | None = None
     max_updates: int | None = None
     max_frames: int | None = None
     max_episodes: int | None = 4_000_000

@@ -32,6 +32,7 @@ from torchrl_sketch.trainer.builders import (
     make_sketch_env,
 )
 from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe
+from torchrl_sketch.trainer.distributed import DistributedCollector
 from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
 from torchrl_sketch.trainer.logging import (
     close_logger,
@@ -94,7 +95,9 @@ class Trainer:
                 f"of env.n_envs={cfg.env.n_envs}"
             )
         exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
-        self.env = make_sketch_env(cfg, cfg.env.n_envs, self.seed)
+        # distributed: the workers step the worlds; this one world gives specs and task names
+        local = 1 if cfg.collector.mode == "distributed" else cfg.env.n_envs
+        self.env = make_sketch_env(cfg, local, self.seed)
         self.holdout = holdout_tasks(cfg.env, self.env.world.rules.sketches)  # never trained on
         agent = build_agent(cfg, self.env)
         if cfg.agent.get("init", "torch") == "unit_scaling":  # the authors' TF1 initialisation
@@ -281,11 +284,13 @@ class Trainer:
         return None if budget is None else max(1.0, 0.1 * budget)
 
     def finish(self) -> dict[str, Any]:
-        """The final evaluation (its own progress bar, within :meth:`final_minutes`): appended
+        """Ends the run: releases the collector, then the final evaluation (its own progress
+        bar, within :meth:`final_minutes`): appended
         to the history as the row ``final``, plotted, logged, written to the run folder as
         ``final.json``; then the logger is closed. Returns the row."""
         from tqdm.auto import tqdm
 
+        self.shutdown()  # the run's collection is over: its workers, if any, are released
         n_tasks, per = len(self.env.task_names), self.cfg.eval.episodes_per_task
         limit = self.final_minutes()
         deadline = None if limit is None else time.monotonic() + 60 * limit
@@ -320,6 +325,13 @@ class Trainer:
         close_logger(self.logger)
         self.logger = None
         return row
+
+    def shutdown(self) -> None:
+        """Releases the collector's workers (``collector.mode=distributed``: the Ray actors);
+        :meth:`finish` calls it. Training cannot continue after it. The single-process
+        collectors hold nothing to release (TorchRL's would close the env)."""
+        if isinstance(self.collector, (DistributedCollector, OverlapCollector)):
+            self.collector.shutdown()
 
     def _progress(self) -> float | None:
         """The fraction of the run done: the largest over its bounds (None: unbounded)."""
