@@ -72,6 +72,12 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         obs_dtype: dtype of ``"observation"`` (float32 or float64).
         upright_min: if set, the ant has also fallen (``terminated``, the fall penalty) when
             the cosine of its torso's tilt drops below it (0: on its side; -1: never).
+        start_yaw, start_offset, start_speed: start states beyond the paper's (all 0: facing
+            east, standing, in the middle of the start tile): the torso's yaw uniform in
+            ``[-start_yaw, start_yaw]`` radians (at most pi), its position up to
+            ``start_offset`` tiles off the middle along each axis (at most 0.5), and a planar
+            speed uniform in ``[0, start_speed]`` m/s in a uniform direction, so that a
+            subpolicy also starts as it takes over from another at a corner.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -108,7 +114,14 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         reset_noise: float = 0.1,
         obs_dtype: torch.dtype = torch.float32,
         upright_min: float | None = None,
+        start_yaw: float = 0.0,
+        start_offset: float = 0.0,
+        start_speed: float = 0.0,
     ) -> None:
+        for name, value, hi in (("start_yaw", start_yaw, np.pi), ("start_offset", start_offset, 0.5),
+                                ("start_speed", start_speed, np.inf)):  # fmt: skip
+            if not 0.0 <= float(value) <= hi:
+                raise ValueError(f"{name}={value}: expected a number in [0, {hi:g}]")
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
         if frame_skip < 1:
@@ -130,6 +143,8 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self.reward_config = CliffReward.of(reward)
         self.fall_height, self.reset_noise = float(fall_height), float(reset_noise)
         self.upright_min = None if upright_min is None else float(upright_min)
+        self.start_yaw, self.start_offset = float(start_yaw), float(start_offset)
+        self.start_speed = float(start_speed)
         self.tile_size = r.tile_size
         B, T, L = self.num_envs, r.max_tiles, r.max_sketch_len
         # the task table: one unit step per sketch position (0 past the sketch), sketch lengths
@@ -208,6 +223,8 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         lengths, u, g = lengths.cpu(), u.cpu(), g.cpu()
         qpos = torch.from_numpy(self.model.qpos0).expand(n, -1) + self.reset_noise * (2 * u - 1)
         qvel = self.reset_noise * g
+        if self.start_yaw or self.start_offset or self.start_speed:
+            qpos, qvel = self._spread_starts(qpos, qvel)
         if layout is not None:
             if "segment_lengths" in layout.keys():
                 lengths = layout.get("segment_lengths").cpu().long().reshape(self.num_envs, -1)
@@ -241,6 +258,26 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self._update_progress(rows)
         self.start_progress[rows] = self.progress[rows]
         self.step_reward[rows] = 0.0
+
+    def _spread_starts(self, qpos: torch.Tensor, qvel: torch.Tensor):
+        """The start states of ``start_yaw``, ``start_offset`` and ``start_speed``: the torso
+        turned by a uniform yaw in ``[-start_yaw, start_yaw]``, moved by a uniform offset of up
+        to ``start_offset`` tiles along each axis, and pushed at a uniform planar speed in
+        ``[0, start_speed]`` m/s in a uniform direction (drawn after the other draws, so a
+        world with them off keeps its stream)."""
+        n = qpos.shape[0]
+        v = torch.rand(n, 5, generator=self.rng, device=self.rng.device, dtype=torch.float64)
+        v = v.cpu()
+        qpos, qvel = qpos.clone(), qvel.clone()
+        half = self.start_yaw * (2 * v[:, 0] - 1) / 2  # the yaw's half angle
+        w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+        c, s = torch.cos(half), torch.sin(half)  # (c, 0, 0, s) * (w, x, y, z)
+        qpos[:, 3:7] = torch.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], 1)
+        qpos[:, 0:2] += self.start_offset * self.tile_size * (2 * v[:, 1:3] - 1)
+        speed, angle = self.start_speed * v[:, 3], 2 * np.pi * v[:, 4]
+        qvel[:, 0] += speed * torch.cos(angle)
+        qvel[:, 1] += speed * torch.sin(angle)
+        return qpos, qvel
 
     def _check_q(self, value: torch.Tensor, dim: int, name: str) -> torch.Tensor:
         v = value.detach().cpu().double().reshape(self.num_envs, -1)

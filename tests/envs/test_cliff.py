@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes.util
 import itertools
+import math
 import os
 import subprocess
 import sys
@@ -311,3 +312,38 @@ def test_open_floor_rules_put_the_goal_edge_10_m_east_of_the_start():
     q[:, 0] = torch.tensor([9.9, 10.1])  # just short of the goal tile, and just on it
     env.set_physics_state(q)
     assert env.goal().tolist() == [False, True]
+
+
+def test_spread_start_states_cover_the_asked_yaw_offset_and_speed_and_default_to_the_papers():
+    kw = {"batch_size": [256], "seed": 0, "n_threads": 1}
+    spread = CliffEnv(**kw, start_yaw=math.pi / 2, start_offset=0.3, start_speed=1.0)
+    obs = spread.reset()["observation"]
+    yaw = torch.atan2(obs[:, 30], obs[:, 29])
+    noise = 0.25  # the reset noise alone turns the torso by up to ~0.23 rad
+    assert yaw.abs().max() <= math.pi / 2 + noise and yaw.abs().max() > math.pi / 2 - 0.2
+    assert (yaw > 0.5).any() and (yaw < -0.5).any()
+    offset = obs[:, 27:29]
+    assert offset.abs().max() <= 0.3 + 0.04 and offset.abs().max() > 0.25  # tiles
+    speed = obs[:, 13:15].norm(dim=-1)
+    assert speed.max() <= 1.0 + 0.5 and (speed > 0.7).float().mean() > 0.2
+    assert torch.allclose(spread.physics_state()["qpos"][:, 3:7].norm(dim=-1),
+                          torch.ones(256, dtype=torch.float64))  # fmt: skip
+    # off (the default): the paper's start, and the same stream as a world without the options
+    a = CliffEnv(**kw).reset()["observation"]
+    b = CliffEnv(**kw, start_yaw=0.0, start_offset=0.0, start_speed=0.0).reset()["observation"]
+    assert torch.equal(a, b)
+    assert torch.atan2(a[:, 30], a[:, 29]).abs().max() < noise and a[:, 27:29].abs().max() < 0.04
+    for bad in ({"start_yaw": 4.0}, {"start_offset": 0.6}, {"start_speed": -1.0}):
+        ((name, value),) = bad.items()
+        with pytest.raises(ValueError, match=rf"{name}={value}: expected a number in \[0, "):
+            CliffEnv(batch_size=[2], seed=0, n_threads=1, **bad)
+
+
+def test_the_start_state_options_reach_the_world_from_the_config():
+    from torchrl_sketch.trainer import make_config
+    from torchrl_sketch.trainer.builders import make_world
+
+    cfg = make_config({"env": {"name": "cliff", "n_threads": 1, "start_yaw": 1.5,
+                               "start_offset": 0.2, "start_speed": 0.5}})  # fmt: skip
+    world = make_world(cfg, 2, 0)
+    assert (world.start_yaw, world.start_offset, world.start_speed) == (1.5, 0.2, 0.5)

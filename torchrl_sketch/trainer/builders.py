@@ -41,7 +41,8 @@ __all__ = [
 
 ENVS: dict[str, Callable[..., TaskWorld]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
 OPTIMIZERS = ("rmsprop", "tf_rmsprop", "adam")
-_CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min")
+_CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min", "start_yaw",
+                  "start_offset", "start_speed")  # fmt: skip
 
 
 def as_config(cfg: Mapping | DictConfig) -> DictConfig:

@@ -112,6 +112,10 @@ class CliffEnvConfig(EnvConfig):
     reward: CliffRewardConfig = field(default_factory=lambda: CliffRewardConfig())
     quit_is_failure: bool = False  # a sketch ended by STOP short of the goal is a fall
     quit_penalty: float = 0.0  # charged when the agent's own STOP quits short of the goal
+    # start states beyond the paper's (0: facing east, standing, mid-tile), as at a hand-over:
+    start_yaw: float = 0.0  # the torso's yaw uniform in [-start_yaw, start_yaw] rad (<= pi)
+    start_offset: float = 0.0  # up to this many tiles off the start tile's middle, per axis
+    start_speed: float = 0.0  # a planar speed uniform in [0, start_speed] m/s, any direction
 
 
 ENV_CONFIGS: dict[str, type[EnvConfig]] = {
