@@ -15,6 +15,7 @@ Ray is an optional dependency: ``pip install 'torchrl-sketch[distributed]'``.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import sys
 import warnings
@@ -175,7 +176,7 @@ class DistributedCollector:
         seeds = [worker_seed(cfg.seed, w) for w in range(workers)]
         init = {"address": c.ray_address, "include_dashboard": False, "log_to_driver": True}
         if c.ray_address is None:  # a local Ray: room for every worker, so none waits forever
-            init["num_cpus"] = max(os.cpu_count() or 1, int(workers * c.worker_cpus + 0.999))
+            init["num_cpus"] = max(os.cpu_count() or 1, math.ceil(workers * c.worker_cpus))
             # Ray starts its workers at nice 15, which starves them beside any busy process
             os.environ.setdefault("RAY_worker_niceness", "0")
         with warnings.catch_warnings():  # the workers build their own actor: no policy here
