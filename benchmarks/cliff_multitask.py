@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> dict:
     total_minutes = train_minutes + warm["minutes"]
     for h in trainer.history:
         h["frames_total"] = h["frames"] + warm["frames"]
-    final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345)
+    final_env = make_sketch_env(cfg, args.eval_envs, args.seed + 12345, evaluation=True)
     per_task = evaluate(
         final_env, trainer.eval_actor, args.eval_episodes, mode=trainer.cfg.eval.mode
     ).tolist()

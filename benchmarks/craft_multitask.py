@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None, env: str = "craft", doc: str | None = No
     start = time.perf_counter()
     summary = trainer.train()
     train_minutes = (time.perf_counter() - start) / 60
-    final_env = make_sketch_env(cfg, 1000, args.seed + 12345)
+    final_env = make_sketch_env(cfg, 1000, args.seed + 12345, evaluation=True)
     per_task = evaluate(
         final_env, trainer.eval_actor, args.eval_episodes, mode=trainer.cfg.eval.mode
     ).tolist()

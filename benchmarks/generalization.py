@@ -87,7 +87,7 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes,
                     "minutes": (time.perf_counter() - start) / 60}  # fmt: skip
     row["holdout"] = list(trainer.holdout)
-    env = make_sketch_env(trainer.cfg, 1000, seed + 12345)
+    env = make_sketch_env(trainer.cfg, 1000, seed + 12345, evaluation=True)
     per_task = evaluate(env, trainer.eval_actor, budget["episodes"], mode=trainer.cfg.eval.mode)
     row["multitask"] = float(per_task.mean())
     row["multitask_per_task"] = dict(zip(env.task_names, per_task.tolist()))
@@ -113,7 +113,7 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     start = time.perf_counter()
     adapter = Trainer(adapt_cfg, run_dir=run_dir / "adapt", progress=True)
     adapter.train()
-    env = make_sketch_env(adapter.cfg, 1000, seed + 54321)
+    env = make_sketch_env(adapter.cfg, 1000, seed + 54321, evaluation=True)
     per_task = evaluate(env, adapter.eval_actor, budget["episodes"], mode=adapter.cfg.eval.mode)
     row["adaptation"] = float(per_task.mean())
     row["adaptation_per_task"] = dict(zip(env.task_names, per_task.tolist()))

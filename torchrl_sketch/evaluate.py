@@ -132,7 +132,7 @@ def evaluate_checkpoint(opts: EvaluateConfig, progress: bool = True) -> dict[str
         cfg = OmegaConf.merge(OmegaConf.to_container(cfg, resolve=True), opts.run, tasks)
         cfg.checkpoint.resume = None
     torch.manual_seed(opts.seed)
-    env = make_sketch_env(cfg, opts.n_envs, opts.seed)
+    env = make_sketch_env(cfg, opts.n_envs, opts.seed, evaluation=True)
     if list(env.symbols) != list(trainer.env.symbols):
         raise ValueError(
             f"tasks={opts.tasks}: their sketch layer has the symbols {list(env.symbols)}, this "
@@ -172,13 +172,13 @@ def record_rollouts(
     from torchrl_sketch.trainer import make_sketch_env
     from torchrl_sketch.trainer.evaluate import exploration_for
 
-    env = make_sketch_env(cfg, 1, seed)
+    env = make_sketch_env(cfg, 1, seed, evaluation=True)
     unknown = [t for t in tasks if t not in env.task_names]
     if unknown:
         raise ValueError(f"record_tasks: {unknown} are not evaluated; tasks: {env.task_names}")
     written = []
     for task in tasks:
-        env = make_sketch_env(cfg, 1, seed)
+        env = make_sketch_env(cfg, 1, seed, evaluation=True)
         probs = torch.zeros(len(env.task_names))
         probs[env.task_names.index(task)] = 1.0
         env.task_probs = probs

@@ -341,9 +341,13 @@ def test_spread_start_states_cover_the_asked_yaw_offset_and_speed_and_default_to
 
 def test_the_start_state_options_reach_the_world_from_the_config():
     from torchrl_sketch.trainer import make_config
-    from torchrl_sketch.trainer.builders import make_world
+    from torchrl_sketch.trainer.builders import make_sketch_env, make_world
 
     cfg = make_config({"env": {"name": "cliff", "n_threads": 1, "start_yaw": 1.5,
                                "start_offset": 0.2, "start_speed": 0.5}})  # fmt: skip
     world = make_world(cfg, 2, 0)
     assert (world.start_yaw, world.start_offset, world.start_speed) == (1.5, 0.2, 0.5)
+    # completion is measured from the paper's start: the evaluation worlds leave them off
+    for evaluated in (make_world(cfg, 2, 0, evaluation=True),
+                      make_sketch_env(cfg, 2, 0, evaluation=True).world):  # fmt: skip
+        assert (evaluated.start_yaw, evaluated.start_offset, evaluated.start_speed) == (0, 0, 0)

@@ -175,3 +175,22 @@ def test_short_training_moves_the_ant_along_its_path():
           f"{minutes:.2f} min")  # fmt: skip
     assert before < 1e-3  # the untrained ant wobbles about its start
     assert after > before + 1.5e-3  # ~0.09 m/s more along the path, averaged over fresh ants
+
+
+def test_training_worlds_spread_their_starts_and_the_evaluation_worlds_do_not(monkeypatch):
+    import torchrl_sketch.trainer.loop as loop
+
+    trainer = Trainer(cliff_cfg(env={"start_yaw": 3.0, "start_speed": 0.5},
+                                eval={"episodes_per_task": 1, "n_envs": 4}), run_dir=None)  # fmt: skip
+    assert (trainer.env.world.start_yaw, trainer.env.world.start_speed) == (3.0, 0.5)
+    built = []
+    real = loop.make_sketch_env
+
+    def spy(*args, **kwargs):
+        env = real(*args, **kwargs)
+        built.append(env.world)
+        return env
+
+    monkeypatch.setattr(loop, "make_sketch_env", spy)
+    trainer.evaluate()
+    assert [(w.start_yaw, w.start_speed) for w in built] == [(0.0, 0.0)]

@@ -52,27 +52,41 @@ def as_config(cfg: Mapping | DictConfig) -> DictConfig:
     return make_config(cfg)
 
 
-def _world_options(env_cfg) -> dict[str, Any]:
+# the cliff's spread start states: a training aid; evaluation starts where the paper does
+TRAINING_STARTS = ("start_yaw", "start_offset", "start_speed")
+
+
+def _world_options(env_cfg, evaluation: bool = False) -> dict[str, Any]:
     if env_cfg.name == "craft":
         return {"backend": env_cfg.backend}
     if env_cfg.name == "cliff":
         reward = CliffReward(**OmegaConf.to_container(env_cfg.reward))
-        return {**{k: env_cfg[k] for k in _CLIFF_OPTIONS}, "reward": reward}
+        options = {**{k: env_cfg[k] for k in _CLIFF_OPTIONS}, "reward": reward}
+        if evaluation:
+            options.update(dict.fromkeys(TRAINING_STARTS, 0))
+        return options
     return {}
 
 
 def make_world(
-    cfg: Mapping | DictConfig, batch: int, seed: int, emit_index: bool | None = None
+    cfg: Mapping | DictConfig,
+    batch: int,
+    seed: int,
+    emit_index: bool | None = None,
+    evaluation: bool = False,
 ) -> TaskWorld:
     """The world ``cfg.env.name`` with ``batch`` rows and seed ``seed``.
 
     ``emit_index``: whether the world also emits its non-zero features (a world that can:
     the crafting world); ``None``: exactly when the agent ``cfg.agent`` reads them.
+    ``evaluation``: the world for measuring completion, whose episodes start as the paper's
+    (the cliff's spread start states, ``env.start_*``, are for training only).
     """
     cfg = as_config(cfg)
     e = cfg.env
     world = ENVS[e.name](batch_size=[batch], rules=e.rules, seed=seed, device=cfg.device,
-                         obs_dtype=getattr(torch, e.obs_dtype), **_world_options(e))  # fmt: skip
+                         obs_dtype=getattr(torch, e.obs_dtype),
+                         **_world_options(e, evaluation))  # fmt: skip
     if emit_index is None:
         obs_dim = world.observation_spec["observation"].shape[-1]
         emit_index = hasattr(world, "set_emit_index") and reads_index(cfg, obs_dim)
@@ -139,15 +153,19 @@ def split_tasks(cfg: Mapping | DictConfig, sketches: Mapping[str, Sequence[str]]
 
 
 def make_sketch_env(
-    cfg: Mapping | DictConfig, batch: int, seed: int, held_out: bool = False
+    cfg: Mapping | DictConfig,
+    batch: int,
+    seed: int,
+    held_out: bool = False,
+    evaluation: bool = False,
 ) -> SketchEnv:
     """The world of ``cfg.env`` behind its sketch layer (a continuous world gets the layer with
     a separate ``"stop"`` entry): the training tasks, or with ``held_out`` the tasks of
     ``env.holdout``. Both share the padded sketch length, so a policy reading the sketch
-    reads either."""
+    reads either. ``evaluation``: episodes start as the paper's (see :func:`make_world`)."""
     cfg = as_config(cfg)
     e = cfg.env
-    world = make_world(cfg, batch, seed)
+    world = make_world(cfg, batch, seed, evaluation=evaluation)
     train, held = split_tasks(cfg, world.rules.sketches)
     if held_out and not held:
         raise ValueError("held_out=True needs env.holdout (the tasks held out of training)")

@@ -57,6 +57,6 @@ def zero_shot(
     seed = cfg.seed + 424242 if seed is None else int(seed)
     with torch.random.fork_rng():
         torch.manual_seed(seed)
-        env = make_sketch_env(cfg, n_envs, seed, held_out=True)
+        env = make_sketch_env(cfg, n_envs, seed, held_out=True, evaluation=True)
         per_task = evaluate(env, trainer.eval_actor, episodes_per_task, mode=mode or cfg.eval.mode)
     return dict(zip(env.task_names, per_task.tolist()))

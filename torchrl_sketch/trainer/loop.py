@@ -265,7 +265,8 @@ class Trainer:
         e = self.cfg.eval
         with torch.random.fork_rng():
             torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
-            env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1))
+            env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1),
+                                  evaluation=True)  # fmt: skip
             return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode, **kwargs)
 
     def training_success(self) -> dict[str, Any]:
