@@ -74,7 +74,7 @@ class PathGeometry:
 
     def _place_tiles(self, rows: torch.Tensor) -> None:
         """Moves the tiles of ``rows`` to their paths: their mocap positions in the control."""
-        T = self.rules.max_tiles
+        T = self.tile_slots
         pos = self.tiles[rows].double() * self.tile_size
         valid = torch.arange(T)[None, :] < self.n_tiles[rows][:, None]
         pos = torch.cat([pos, torch.full((*pos.shape[:2], 1), -TILE_THICKNESS / 2)], -1).numpy()
@@ -82,9 +82,44 @@ class PathGeometry:
         self._control[rows.numpy(), :, N_MOTORS:] = pos.reshape(rows.numel(), 1, 3 * T)
 
     def _build_paths(
+        self,
+        task: torch.Tensor,
+        lengths: torch.Tensor,
+        tail: torch.Tensor | None = None,
+        turn: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Tiles (n, slots, 2), tile counts (n,), path directions (n, slots, 2) and start
+        indices (n,) of new paths: with ``tail`` (n,) tiles behind the start, come along the
+        first segment's direction (``turn`` 0) or one of its perpendiculars (1: left, 2:
+        right); the start tile stays at the origin."""
+        tiles, count, dirs = self._task_paths(task, lengths)
+        n, K = task.numel(), self.start_tail
+        if K == 0:
+            return tiles, count, dirs, torch.zeros(n, dtype=torch.long)
+        if tail is None:  # no tail drawn: every start at the tail's slot, the tail empty
+            tail = turn = torch.zeros(n, dtype=torch.long)
+        d1 = self._task_steps[task][:, 0]
+        left = torch.stack([-d1[:, 1], d1[:, 0]], 1)
+        came = torch.stack([d1, left, -left], 1)[torch.arange(n), turn]  # the way in
+        j = torch.arange(K, 0, -1)  # K tiles back, ..., 1 tile back
+        back = -j[None, :, None] * came[:, None, :]  # (n, K, 2), the far end first
+        on_path = (back[:, :, None, :] == tiles[:, None, :, :]).all(-1).any(-1)  # far tiles: no
+        tail = torch.where((on_path & (j[None, :] <= tail[:, None])).any(1), 0, tail)
+        far = self._far.expand(n, K, 2)
+        cand = torch.cat([back, tiles, far], 1)
+        cand_dir = torch.cat(
+            [came.float()[:, None, :].expand(n, K, 2), dirs, torch.zeros(n, K, 2)], 1
+        )
+        index = ((K - tail)[:, None] + torch.arange(self.tile_slots)[None, :])[..., None]
+        tiles = cand.gather(1, index.expand(-1, -1, 2))
+        dirs = cand_dir.gather(1, index.expand(-1, -1, 2))
+        return tiles, count + tail, dirs, tail
+
+    def _task_paths(
         self, task: torch.Tensor, lengths: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Tiles (n, T, 2), tile counts (n,) and path directions (n, T, 2) of new paths."""
+        """The tasks' own paths from the origin: tiles (n, max_tiles, 2), tile counts (n,) and
+        path directions (n, max_tiles, 2)."""
         n, L = lengths.shape
         T = self.rules.max_tiles
         lengths = lengths * (torch.arange(L)[None, :] < self._task_len[task][:, None])

@@ -60,8 +60,9 @@ def render_rgb(env, index: int = 0, width: int = 480, height: int = 480) -> torc
         raise IndexError(f"row {index} outside 0..{env.num_envs - 1}")
     renderer = get_renderer(env, width, height)
     m, d, t0, n = env._render_model, env._render_data, env._tile0, int(env.n_tiles[index])
-    m.geom_rgba[t0 : t0 + env.rules.max_tiles] = TILE_RGBA
-    m.geom_rgba[t0], m.geom_rgba[t0 + n - 1] = START_RGBA, GOAL_RGBA
+    m.geom_rgba[t0 : t0 + env.tile_slots] = TILE_RGBA
+    start = int(env.start_tile[index])
+    m.geom_rgba[t0 + start], m.geom_rgba[t0 + n - 1] = START_RGBA, GOAL_RGBA
     d.mocap_pos[:] = env.tile_positions(torch.tensor([index]))[0]
     mujoco.mj_setState(m, d, env._state[index], FULL)
     mujoco.mj_forward(m, d)

@@ -78,6 +78,11 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
             ``start_offset`` tiles off the middle along each axis (at most 0.5), and a planar
             speed uniform in ``[0, start_speed]`` m/s in a uniform direction, so that a
             subpolicy also starts as it takes over from another at a corner.
+        start_tail: at most this many tiles behind the start tile (0: none, the paper's): each
+            reset draws a tail of 0..start_tail tiles that the ant has come along, straight on
+            or round a corner, so the window shows a hand-over's tiles behind it. The tail is
+            no part of the task (its progress starts at the start tile); a tail that would run
+            into the path is dropped.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -97,7 +102,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
     _has_frame_skip = True  # frame_skip is physics steps per env step, done here (no transform)
     _state_names = (
         "task", "steps", "tiles", "n_tiles", "tile_dir", "progress", "start_progress", "tile_index",
-        "step_reward",
+        "step_reward", "start_tile",
     )  # fmt: skip
 
     def __init__(
@@ -117,11 +122,14 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         start_yaw: float = 0.0,
         start_offset: float = 0.0,
         start_speed: float = 0.0,
+        start_tail: int = 0,
     ) -> None:
         for name, value, hi in (("start_yaw", start_yaw, np.pi), ("start_offset", start_offset, 0.5),
                                 ("start_speed", start_speed, np.inf)):  # fmt: skip
             if not 0.0 <= float(value) <= hi:
                 raise ValueError(f"{name}={value}: expected a number in [0, {hi:g}]")
+        if isinstance(start_tail, bool) or int(start_tail) != start_tail or start_tail < 0:
+            raise ValueError(f"start_tail={start_tail}: expected a whole number of tiles >= 0")
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
         if frame_skip < 1:
@@ -144,9 +152,10 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self.fall_height, self.reset_noise = float(fall_height), float(reset_noise)
         self.upright_min = None if upright_min is None else float(upright_min)
         self.start_yaw, self.start_offset = float(start_yaw), float(start_offset)
-        self.start_speed = float(start_speed)
+        self.start_speed, self.start_tail = float(start_speed), int(start_tail)
         self.tile_size = r.tile_size
-        B, T, L = self.num_envs, r.max_tiles, r.max_sketch_len
+        self.tile_slots = r.max_tiles + self.start_tail  # the path's tiles and a tail behind it
+        B, T, L = self.num_envs, self.tile_slots, r.max_sketch_len
         # the task table: one unit step per sketch position (0 past the sketch), sketch lengths
         steps = torch.zeros(len(r.tasks), L, 2, dtype=torch.long)
         for i, t in enumerate(r.tasks):
@@ -187,6 +196,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self.progress = torch.zeros(B, dtype=torch.float64)
         self.start_progress = torch.zeros(B, dtype=torch.float64)  # path coordinate at reset
         self.tile_index = torch.zeros(B, dtype=torch.long)  # -1 while off the path
+        self.start_tile = torch.zeros(B, dtype=torch.long)  # path index of the start (the tail's)
         self.step_reward = torch.zeros(B)
         self.obs_dim = (self.nq - 2) + self.nv + 2 + 2 + WINDOW * WINDOW
         self._renderer = None
@@ -225,6 +235,11 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         qvel = self.reset_noise * g
         if self.start_yaw or self.start_offset or self.start_speed:
             qpos, qvel = self._spread_starts(qpos, qvel)
+        tail = turn = None
+        if self.start_tail:  # drawn after the rest, so a world without a tail keeps its stream
+            tail = torch.randint(0, self.start_tail + 1, (n,), generator=self.rng,
+                                 device=self.rng.device).cpu()  # fmt: skip
+            turn = torch.randint(0, 3, (n,), generator=self.rng, device=self.rng.device).cpu()
         if layout is not None:
             if "segment_lengths" in layout.keys():
                 lengths = layout.get("segment_lengths").cpu().long().reshape(self.num_envs, -1)
@@ -247,8 +262,9 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
                 qvel = self._check_q(layout.get("qvel"), self.nv, "qvel")[rows]
         qpos = qpos.clone()
         qpos[:, 3:7] /= qpos[:, 3:7].norm(dim=-1, keepdim=True)
-        tiles, n_tiles, tile_dir = self._build_paths(task, lengths)
+        tiles, n_tiles, tile_dir, start = self._build_paths(task, lengths, tail, turn)
         self.tiles[rows], self.n_tiles[rows], self.tile_dir[rows] = tiles, n_tiles, tile_dir
+        self.start_tile[rows] = start
         self._place_tiles(rows)
         state = np.tile(self._state0, (n, 1))
         state[:, self._qpos_at : self._qvel_at] = qpos.numpy()
@@ -449,7 +465,8 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self.start_progress[rows] += self._update_progress(rows)
 
     def tile_centers(self, index: int = 0) -> torch.Tensor:
-        """World xy (metres) of the tiles of row ``index``, start first, goal last."""
+        """World xy (metres) of the tiles of row ``index`` in path order: the tail behind the
+        start (``start_tile`` of them, from its far end), the start, ..., the goal."""
         return self.tiles[index, : self.n_tiles[index]].double() * self.tile_size
 
     # ------------------------------------------------------------------ runtime state
@@ -459,6 +476,8 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         return state
 
     def load_runtime_state(self, state: dict[str, torch.Tensor]) -> None:
+        if "start_tile" not in state:  # a state saved before tails existed: every start at 0
+            state = {**state, "start_tile": torch.zeros(self.num_envs, dtype=torch.long)}
         physics = state.get("physics")
         if physics is None or tuple(physics.shape) != self._state.shape:
             raise ValueError(

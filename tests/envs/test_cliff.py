@@ -351,3 +351,54 @@ def test_the_start_state_options_reach_the_world_from_the_config():
     for evaluated in (make_world(cfg, 2, 0, evaluation=True),
                       make_sketch_env(cfg, 2, 0, evaluation=True).world):  # fmt: skip
         assert (evaluated.start_yaw, evaluated.start_offset, evaluated.start_speed) == (0, 0, 0)
+
+
+def test_a_start_tail_lies_behind_the_start_straight_or_round_a_corner_and_is_no_part_of_the_task():
+    env = CliffEnv(batch_size=[256], seed=1, n_threads=1, start_tail=3)
+    plain = CliffEnv(batch_size=[256], seed=1, n_threads=1)
+    check_env_specs(env)
+    g = torch.Generator().manual_seed(0)
+    layout = TensorDict({"segment_lengths": torch.randint(1, 4, (256, 3), generator=g)}, [256])
+    given = TensorDict({"task": torch.arange(256) % 24, "layout": layout}, batch_size=[256])
+    env.reset(given.clone())
+    plain.reset(given.clone())  # the same tasks and segments, without a tail
+    start = env.start_tile
+    assert set(start.tolist()) == {0, 1, 2, 3}  # 0 also where a tail would run into the path
+    for row in range(256):
+        k, n = int(start[row]), int(env.n_tiles[row])
+        tiles, own = env.tiles[row, :n], plain.tiles[row, : int(plain.n_tiles[row])]
+        assert torch.equal(tiles[k:], own)  # the task's path, the start tile at the origin
+        assert len({tuple(t) for t in tiles.tolist()}) == n  # no tile twice
+        if k:
+            came = tiles[k] - tiles[k - 1]  # the way in: one tile, in a straight line
+            assert torch.equal(tiles[:k], -came * torch.arange(k, 0, -1)[:, None])
+            first = tiles[k + 1] - tiles[k]
+            assert not torch.equal(came, -first)  # straight on or a turn, never back
+    # the task's progress starts at the start tile; the goal is the task's
+    torch.testing.assert_close(env.start_progress, start.double(), atol=0.05, rtol=0)
+    assert torch.equal(env.tile_index, start)
+    # a runtime state holds the tail; one saved before tails existed loads with starts at 0
+    state = env.runtime_state()
+    again = CliffEnv(batch_size=[256], seed=9, n_threads=1, start_tail=3)
+    again.reset(restore=state)
+    assert torch.equal(again.start_tile, start) and torch.equal(again.tiles, env.tiles)
+    old = plain.runtime_state()
+    del old["start_tile"]
+    plain.reset(restore=old)
+    assert not plain.start_tile.any()
+    with pytest.raises(ValueError, match=r"start_tail=1.5: expected a whole number of tiles >= 0"):
+        CliffEnv(batch_size=[2], seed=0, n_threads=1, start_tail=1.5)
+
+
+def test_the_goal_past_a_tail_ends_the_episode_with_the_bonus():
+    env = CliffEnv(batch_size=[1], seed=0, n_threads=1, start_tail=2)
+    for _ in range(20):  # a reset with a tail
+        td = env.reset()
+        if env.start_tile[0] > 0:
+            break
+    assert env.start_tile[0] > 0
+    goal = env.tile_centers(0)[-1]
+    teleport(env, goal.tolist())
+    out, _ = step(env, td)
+    assert out["next", "terminated"].item()
+    assert out["next", "reward"].item() >= env.reward_config.goal

@@ -42,7 +42,7 @@ __all__ = [
 ENVS: dict[str, Callable[..., TaskWorld]] = {"craft": CraftEnv, "maze": MazeEnv, "cliff": CliffEnv}
 OPTIMIZERS = ("rmsprop", "tf_rmsprop", "adam")
 _CLIFF_OPTIONS = ("n_threads", "frame_skip", "fall_height", "upright_min", "start_yaw",
-                  "start_offset", "start_speed")  # fmt: skip
+                  "start_offset", "start_speed", "start_tail")  # fmt: skip
 
 
 def as_config(cfg: Mapping | DictConfig) -> DictConfig:
@@ -53,7 +53,7 @@ def as_config(cfg: Mapping | DictConfig) -> DictConfig:
 
 
 # the cliff's spread start states: a training aid; evaluation starts where the paper does
-TRAINING_STARTS = ("start_yaw", "start_offset", "start_speed")
+TRAINING_STARTS = ("start_yaw", "start_offset", "start_speed", "start_tail")
 
 
 def _world_options(env_cfg, evaluation: bool = False) -> dict[str, Any]:

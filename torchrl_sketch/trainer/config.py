@@ -116,6 +116,7 @@ class CliffEnvConfig(EnvConfig):
     start_yaw: float = 0.0  # the torso's yaw uniform in [-start_yaw, start_yaw] rad (<= pi)
     start_offset: float = 0.0  # up to this many tiles off the start tile's middle, per axis
     start_speed: float = 0.0  # a planar speed uniform in [0, start_speed] m/s, any direction
+    start_tail: int = 0  # up to this many tiles come along behind the start, straight or turning
 
 
 ENV_CONFIGS: dict[str, type[EnvConfig]] = {
