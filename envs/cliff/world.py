@@ -2,7 +2,8 @@
 
 :class:`CliffEnv` wires the world's pieces together: its paths as data (``rules.py``), the
 MuJoCo model and its stepping (``physics.py``, ``assets/cliff_ant.xml``), the path geometry
-(``paths.py``), the reward table and terms (``reward.py``) and drawing (``render.py``).
+(``paths.py``), the reward table and terms (``reward.py``), the start states beyond the paper's
+(``starts.py``) and drawing (``render.py``).
 
 **Observation** ``"observation"`` (float32, 56):
 
@@ -42,13 +43,14 @@ from .paths import PathGeometry
 from .physics import CONTROL, FRAME_SKIP, FULL, N_MOTORS, ant_mjcf, default_threads
 from .reward import CliffReward, RewardTerms
 from .rules import CliffRules, load_cliff_rules
+from .starts import StartStates
 
 __all__ = ["CliffEnv"]
 
 WINDOW = 5  # side of the tile window in the observation
 
 
-class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
+class CliffEnv(PathGeometry, RewardTerms, StartStates, TaskWorld):
     """Batched cliff world (paper §4.2) over MuJoCo, as a stateful TorchRL environment.
 
     Every row is one ant on its own path of tiles; see the module docstring for the MJCF, the
@@ -72,17 +74,9 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         obs_dtype: dtype of ``"observation"`` (float32 or float64).
         upright_min: if set, the ant has also fallen (``terminated``, the fall penalty) when
             the cosine of its torso's tilt drops below it (0: on its side; -1: never).
-        start_yaw, start_offset, start_speed: start states beyond the paper's (all 0: facing
-            east, standing, in the middle of the start tile): the torso's yaw uniform in
-            ``[-start_yaw, start_yaw]`` radians (at most pi), its position up to
-            ``start_offset`` tiles off the middle along each axis (at most 0.5), and a planar
-            speed uniform in ``[0, start_speed]`` m/s in a uniform direction, so that a
-            subpolicy also starts as it takes over from another at a corner.
-        start_tail: at most this many tiles behind the start tile (0: none, the paper's): each
-            reset draws a tail of 0..start_tail tiles that the ant has come along, straight on
-            or round a corner, so the window shows a hand-over's tiles behind it. The tail is
-            no part of the task (its progress starts at the start tile); a tail that would run
-            into the path is dropped.
+        start_yaw, start_offset, start_speed, start_tail: training aids beyond the paper (all
+            0: its start): the start's yaw spread (radians), position spread (tiles), speed
+            (m/s) and the tiles behind it; see :mod:`.starts`.
 
     Reset input (optional): ``"_reset"`` (partial reset), ``"task"`` (long ``(n,)``),
     ``("layout", "segment_lengths")`` (long ``(n, L_max)``, tiles per segment; entries past
@@ -124,12 +118,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         start_speed: float = 0.0,
         start_tail: int = 0,
     ) -> None:
-        for name, value, hi in (("start_yaw", start_yaw, np.pi), ("start_offset", start_offset, 0.5),
-                                ("start_speed", start_speed, np.inf)):  # fmt: skip
-            if not 0.0 <= float(value) <= hi:
-                raise ValueError(f"{name}={value}: expected a number in [0, {hi:g}]")
-        if isinstance(start_tail, bool) or int(start_tail) != start_tail or start_tail < 0:
-            raise ValueError(f"start_tail={start_tail}: expected a whole number of tiles >= 0")
+        self._init_starts(start_yaw, start_offset, start_speed, start_tail)
         if obs_dtype not in (torch.float32, torch.float64):
             raise ValueError(f"obs_dtype={obs_dtype} unsupported; expected float32 or float64")
         if frame_skip < 1:
@@ -151,8 +140,6 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self.reward_config = CliffReward.of(reward)
         self.fall_height, self.reset_noise = float(fall_height), float(reset_noise)
         self.upright_min = None if upright_min is None else float(upright_min)
-        self.start_yaw, self.start_offset = float(start_yaw), float(start_offset)
-        self.start_speed, self.start_tail = float(start_speed), int(start_tail)
         self.tile_size = r.tile_size
         self.tile_slots = r.max_tiles + self.start_tail  # the path's tiles and a tail behind it
         B, T, L = self.num_envs, self.tile_slots, r.max_sketch_len
@@ -233,13 +220,7 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         lengths, u, g = lengths.cpu(), u.cpu(), g.cpu()
         qpos = torch.from_numpy(self.model.qpos0).expand(n, -1) + self.reset_noise * (2 * u - 1)
         qvel = self.reset_noise * g
-        if self.start_yaw or self.start_offset or self.start_speed:
-            qpos, qvel = self._spread_starts(qpos, qvel)
-        tail = turn = None
-        if self.start_tail:  # drawn after the rest, so a world without a tail keeps its stream
-            tail = torch.randint(0, self.start_tail + 1, (n,), generator=self.rng,
-                                 device=self.rng.device).cpu()  # fmt: skip
-            turn = torch.randint(0, 3, (n,), generator=self.rng, device=self.rng.device).cpu()
+        qpos, qvel, tail, turn = self._draw_starts(qpos, qvel)  # the training aids, if any
         if layout is not None:
             if "segment_lengths" in layout.keys():
                 lengths = layout.get("segment_lengths").cpu().long().reshape(self.num_envs, -1)
@@ -274,26 +255,6 @@ class CliffEnv(PathGeometry, RewardTerms, TaskWorld):
         self._update_progress(rows)
         self.start_progress[rows] = self.progress[rows]
         self.step_reward[rows] = 0.0
-
-    def _spread_starts(self, qpos: torch.Tensor, qvel: torch.Tensor):
-        """The start states of ``start_yaw``, ``start_offset`` and ``start_speed``: the torso
-        turned by a uniform yaw in ``[-start_yaw, start_yaw]``, moved by a uniform offset of up
-        to ``start_offset`` tiles along each axis, and pushed at a uniform planar speed in
-        ``[0, start_speed]`` m/s in a uniform direction (drawn after the other draws, so a
-        world with them off keeps its stream)."""
-        n = qpos.shape[0]
-        v = torch.rand(n, 5, generator=self.rng, device=self.rng.device, dtype=torch.float64)
-        v = v.cpu()
-        qpos, qvel = qpos.clone(), qvel.clone()
-        half = self.start_yaw * (2 * v[:, 0] - 1) / 2  # the yaw's half angle
-        w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-        c, s = torch.cos(half), torch.sin(half)  # (c, 0, 0, s) * (w, x, y, z)
-        qpos[:, 3:7] = torch.stack([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w], 1)
-        qpos[:, 0:2] += self.start_offset * self.tile_size * (2 * v[:, 1:3] - 1)
-        speed, angle = self.start_speed * v[:, 3], 2 * np.pi * v[:, 4]
-        qvel[:, 0] += speed * torch.cos(angle)
-        qvel[:, 1] += speed * torch.sin(angle)
-        return qpos, qvel
 
     def _check_q(self, value: torch.Tensor, dim: int, name: str) -> torch.Tensor:
         v = value.detach().cpu().double().reshape(self.num_envs, -1)
