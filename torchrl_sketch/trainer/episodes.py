@@ -218,7 +218,10 @@ class EpisodeCollector:
         self._next_traj += B
         inside = torch.arange(T, device=env.device) < length[:, None]
         keep = inside & ~data.get("force_stop").reshape(B, T)
-        return data[keep], self._episode_ends(data, rows, length, reward, inside)
+        # data[keep] as one index for every entry (a mask per entry finds its rows each time)
+        at = keep.reshape(-1).nonzero().squeeze(1)
+        kept = data.reshape(-1).apply(lambda v: v.index_select(0, at), batch_size=[at.numel()])
+        return kept, self._episode_ends(data, rows, length, reward, inside)
 
     def _episode_ends(
         self,
@@ -228,7 +231,9 @@ class EpisodeCollector:
         reward: torch.Tensor,
         inside: torch.Tensor,
     ) -> TensorDictBase:
-        last = data[rows, length - 1]
+        wanted = ["task", ("next", "done"), ("next", "terminated"), ("next", "truncated"),
+                  ("next", "success"), ("collector", "traj_ids")]  # fmt: skip
+        last = data.select(*wanted, strict=False)[rows, length - 1]  # the entries read below
         nxt = {
             "done": torch.ones_like(last.get(("next", "done"))),
             "terminated": last.get(("next", "terminated")),
