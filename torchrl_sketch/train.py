@@ -5,7 +5,9 @@ recipe) over the schemas of :mod:`torchrl_sketch.trainer.config`. Each run write
 (checkpoint, learning curve, logs, ``final.json`` and ``result.json``) to Hydra's run
 folder; ``checkpoint.resume=auto`` continues the run folder's own run (a sweep's jobs resume
 where an earlier call stopped), and a run that already ended at its budget with its
-``result.json`` written is left as it is (no second final evaluation, no call counted).
+``result.json`` written is left as it is (no second final evaluation, no call counted),
+unless its final evaluation had fewer episodes per task than the config now asks for: then
+that call only evaluates again.
 """
 
 from __future__ import annotations
@@ -51,12 +53,19 @@ def write_result(trainer: Trainer, summary: dict, final: dict, path: Path) -> Pa
 
 def finished_result(trainer: Trainer, path: Path) -> dict | None:
     """The result file at ``path`` if ``trainer`` resumed a run that had already ended at its
-    budget and written it (same updates and env steps), else None."""
+    budget and written it (same updates and env steps) with a final evaluation of at least
+    the episodes per task this config asks for, else None (a final evaluation of fewer
+    episodes is run again)."""
     if not (trainer.budget_spent() and path.is_file()):
         return None
     result = json.loads(path.read_text())
     same = (result.get("updates"), result.get("frames")) == (trainer.updates, trainer.frames)
-    return result if same and result.get("final") is not None else None
+    final = result.get("final")
+    if not same or final is None:
+        return None
+    counts = final.get("eval_episodes") or {}
+    enough = bool(counts) and min(counts.values()) >= trainer.final_episodes()
+    return result if enough and final.get("complete", True) else None
 
 
 @hydra.main(config_path=CONF, config_name="config", version_base="1.3")

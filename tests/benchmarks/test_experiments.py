@@ -157,6 +157,12 @@ def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     written = result.read_bytes()
     main(["fig4c", *SMOKE, "--root", str(root), "collector.max_updates=4"])
     assert result.read_bytes() == written and read(results / "modular_seed0.json")["calls"] == 2
+    # a final evaluation of fewer episodes per task than now asked for is run again, alone
+    main(["fig4c", *SMOKE, "--root", str(root), "collector.max_updates=4",
+          "eval.final_episodes_per_task=3"])  # fmt: skip
+    run = read(results / "modular_seed0.json")
+    assert (run["updates"], run["calls"], run["frames"]) == (4, 3, 4 * 800)
+    assert min(run["final"]["eval_episodes"].values()) >= 3 and run["final"]["complete"]
 
 
 def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):

@@ -336,3 +336,15 @@ def test_checkpoint_refusals_name_the_setting_that_differs(tmp_path):
         Trainer(small_cfg(checkpoint=resume))
     ok = Trainer(small_cfg(checkpoint={"resume": str(prev)}))  # ... leaves a good one
     assert ok.updates == 1
+
+
+def test_the_final_evaluation_takes_its_own_episode_count():
+    cfg = {"env": {"n_envs": 8}, "collector": {"frames_per_batch": 80, "max_updates": 1},
+           "eval": {"every": 0, "episodes_per_task": 1, "final_episodes_per_task": 3,
+                    "n_envs": 40}, "logger": {"backend": "none"}}  # fmt: skip
+    trainer = Trainer(cfg, run_dir=None)
+    trainer.train()
+    row = trainer.finish()
+    assert min(row["eval_episodes"].values()) >= 3 and row["complete"]
+    with pytest.raises(ValueError, match=r"eval.final_episodes_per_task=0: expected at least"):
+        Trainer({**cfg, "eval": {**cfg["eval"], "final_episodes_per_task": 0}}, run_dir=None)

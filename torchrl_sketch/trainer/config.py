@@ -299,6 +299,7 @@ class EvalConfig:
 
     every: int = 100  # updates between evaluations (0: none)
     episodes_per_task: int = 100
+    final_episodes_per_task: int | None = None  # the final evaluation's; None: episodes_per_task
     n_envs: int = 1000
     target_completion: float | None = None  # stop once the mean completion reaches it
     mode: str = "sample"  # sample: draw the actions (the paper) | mean: each one's mode

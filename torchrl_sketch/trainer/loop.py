@@ -95,6 +95,7 @@ class Trainer:
                 f"of env.n_envs={cfg.env.n_envs}"
             )
         exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
+        self.final_episodes()  # as a bad final evaluation size
         # distributed: the workers step the worlds; this one world gives specs and task names
         local = 1 if cfg.collector.mode == "distributed" else cfg.env.n_envs
         self.env = make_sketch_env(cfg, local, self.seed)
@@ -258,16 +259,18 @@ class Trainer:
         """Whether a stop criterion holds already (a run resumed at the end of its budget)."""
         return self._done()
 
-    def evaluate(self, **kwargs) -> torch.Tensor:
-        """Per-task completion now, on fresh worlds, without touching the training RNG streams;
+    def evaluate(self, episodes_per_task: int | None = None, **kwargs) -> torch.Tensor:
+        """Per-task completion now, on fresh worlds, without touching the training RNG streams,
+        over ``episodes_per_task`` episodes per task (default ``eval.episodes_per_task``);
         ``kwargs`` go to :func:`~torchrl_sketch.trainer.evaluate.evaluate` (``progress``,
         ``deadline``, ``counts``)."""
         e = self.cfg.eval
+        per = e.episodes_per_task if episodes_per_task is None else int(episodes_per_task)
         with torch.random.fork_rng():
             torch.manual_seed(self.seed + 1_000_003 * (self.updates + 1))
             env = make_sketch_env(self.cfg, e.n_envs, self.seed + 7919 * (self.updates + 1),
                                   evaluation=True)  # fmt: skip
-            return evaluate(env, self.eval_actor, e.episodes_per_task, mode=e.mode, **kwargs)
+            return evaluate(env, self.eval_actor, per, mode=e.mode, **kwargs)
 
     def training_success(self) -> dict[str, Any]:
         """Completion the authors' way: the success rate of the training episodes per task
@@ -275,6 +278,15 @@ class Trainer:
         rate = self.curriculum.r_hat
         return {"train_completion": float(rate.mean()),
                 "train_per_task": dict(zip(self.env.task_names, rate.tolist()))}  # fmt: skip
+
+    def final_episodes(self) -> int:
+        """Episodes per task of the final evaluation: ``eval.final_episodes_per_task``, else
+        ``eval.episodes_per_task``."""
+        e = self.cfg.eval
+        n = e.episodes_per_task if e.final_episodes_per_task is None else e.final_episodes_per_task
+        if n < 1:
+            raise ValueError(f"eval.final_episodes_per_task={n}: expected at least one episode")
+        return int(n)
 
     def final_minutes(self) -> float | None:
         """The final evaluation's time limit: ``eval.final_minutes``, else 10% of a
@@ -292,14 +304,14 @@ class Trainer:
         from tqdm.auto import tqdm
 
         self.shutdown()  # the run's collection is over: its workers, if any, are released
-        n_tasks, per = len(self.env.task_names), self.cfg.eval.episodes_per_task
+        n_tasks, per = len(self.env.task_names), self.final_episodes()
         limit = self.final_minutes()
         deadline = None if limit is None else time.monotonic() + 60 * limit
         counts = torch.zeros(n_tasks)
         with tqdm(total=n_tasks * per, disable=not self.progress, unit="ep",
                   desc="final evaluation", dynamic_ncols=True) as bar:  # fmt: skip
-            per_task = self.evaluate(progress=lambda n: bar.update(n - bar.n), deadline=deadline,
-                                     counts=counts)  # fmt: skip
+            per_task = self.evaluate(per, progress=lambda n: bar.update(n - bar.n),
+                                     deadline=deadline, counts=counts)  # fmt: skip
         names = list(self.env.task_names)
         row = {
             "final": True, "update": self.updates, "frames": self.frames,
