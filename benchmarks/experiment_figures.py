@@ -31,6 +31,21 @@ def _pyplot():
 XLABEL = {"episodes": "training episodes", "frames": "env steps"}
 
 
+def budget_text(table) -> str:
+    """What the runs took, for a figure's title: env steps and episodes per run (a range where
+    the runs differ)."""
+
+    def span(values) -> str:
+        lo, hi = min(values) / 1e6, max(values) / 1e6
+        return f"{lo:.1f}M" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}M"
+
+    runs = [r for rs in table.values() for r in rs]
+    if not runs:
+        return "no runs"
+    return (f"{span([r['frames'] for r in runs])} env steps, "
+            f"{span([r['episodes'] for r in runs])} episodes per run")  # fmt: skip
+
+
 def plot_curves(exp, recipe, budget, curves, table, path: Path) -> list[Path]:
     """Mean completion per arm with its 95% bootstrap band; the paper's values dashed; the Q
     automaton's best evaluation of each seed starred (the paper plots its best iteration)."""
@@ -52,8 +67,8 @@ def plot_curves(exp, recipe, budget, curves, table, path: Path) -> list[Path]:
     ax.set_xlabel(XLABEL[exp.x])
     ax.set_ylabel("mean task completion (fresh worlds)")
     ax.set_ylim(0, 1)
-    ax.set_title(f"{exp.title}, recipe {recipe} ({budget} budget): mean, 95% bootstrap CI",
-                 fontsize=10)  # fmt: skip
+    ax.set_title(f"{exp.title}, recipe {recipe}: mean, 95% bootstrap CI\n{budget} budget: "
+                 f"{budget_text(table)}", fontsize=9)  # fmt: skip
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     out = _save(fig, path)
@@ -91,8 +106,8 @@ def plot_tasks(exp, recipe, budget, tasks, table, path: Path) -> list[Path]:
     ax.set_ylabel("task completion (fresh worlds)")
     ax.set_ylim(0, 1)
     n = len(table["modular"])
-    ax.set_title(f"{exp.title}, recipe {recipe} ({budget} budget, mean of {n} seed{'s' * (n > 1)})",
-                 fontsize=10)  # fmt: skip
+    ax.set_title(f"{exp.title}, recipe {recipe}, mean of {n} seed{'s' * (n > 1)}\n{budget} "
+                 f"budget: {budget_text(table)}", fontsize=9)  # fmt: skip
     ax.grid(alpha=0.3)
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = right.get_legend_handles_labels()

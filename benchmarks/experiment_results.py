@@ -76,12 +76,17 @@ def interval(scores: dict[str, np.ndarray], func, reps: int):
     from rliable import library
 
     logging.disable(logging.INFO)  # rliable logs a line per arm
+    # rliable 1.2's StratifiedBootstrap draws its indices from numpy's global generator, not
+    # from random_state: seeded here too, so the same result files give the same intervals
+    state = np.random.get_state()
+    np.random.seed(0)
     try:
         with warnings.catch_warnings():  # arch 7 deprecates the RandomState that rliable passes
             warnings.simplefilter("ignore", FutureWarning)
             return library.get_interval_estimates(scores, func, reps=reps,
                                                   random_state=np.random.RandomState(0))  # fmt: skip
     finally:
+        np.random.set_state(state)
         logging.disable(logging.NOTSET)
 
 

@@ -11,6 +11,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import torch
@@ -221,3 +222,19 @@ def test_the_slurm_launcher_config_composes():
     assert (launcher.timeout_min, launcher.cpus_per_task, launcher.mem_gb) == (1440, 1, 8)
     assert launcher.array_parallelism == 8 and launcher.partition is None
     assert type(instantiate(launcher)).__name__ == "SlurmLauncher"
+
+
+def test_the_bootstrap_intervals_are_the_same_on_every_aggregation():
+    from experiment_results import interval
+    from rliable import metrics
+
+    scores = {
+        "a": np.random.default_rng(0).random((3, 10)),
+        "b": np.linspace(0, 1, 30).reshape(3, 10),
+    }
+    first = interval(scores, metrics.aggregate_mean, 200)
+    np.random.rand(7)  # whatever else drew from numpy's global generator meanwhile
+    again = interval(scores, metrics.aggregate_mean, 200)
+    for k in scores:
+        np.testing.assert_array_equal(first[1][k], again[1][k])
+    assert first[1]["a"][0] < first[0]["a"] < first[1]["a"][1]
