@@ -31,19 +31,19 @@ def _pyplot():
 XLABEL = {"episodes": "training episodes", "frames": "env steps"}
 
 
+def millions(values) -> str:
+    """``values`` in millions to one decimal, as one figure or a range where they differ."""
+    lo, hi = min(values) / 1e6, max(values) / 1e6
+    return f"{lo:.1f}M" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}M"
+
+
 def budget_text(table) -> str:
-    """What the runs took, for a figure's title: env steps and episodes per run (a range where
-    the runs differ)."""
-
-    def span(values) -> str:
-        lo, hi = min(values) / 1e6, max(values) / 1e6
-        return f"{lo:.1f}M" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f}M"
-
+    """What the runs took, for a figure's title: env steps and episodes per run."""
     runs = [r for rs in table.values() for r in rs]
     if not runs:
         return "no runs"
-    return (f"{span([r['frames'] for r in runs])} env steps, "
-            f"{span([r['episodes'] for r in runs])} episodes per run")  # fmt: skip
+    return (f"{millions([r['frames'] for r in runs])} env steps, "
+            f"{millions([r['episodes'] for r in runs])} episodes per run")  # fmt: skip
 
 
 def plot_curves(exp, recipe, budget, curves, table, path: Path) -> list[Path]:

@@ -23,17 +23,16 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from experiment_figures import millions  # noqa: E402
+
 START, END = "<!-- experiments -->", "<!-- /experiments -->"
 HEADER = [
     "| artefact | recipe | arm | seeds done | final completion, mean [95% CI] | paper | "
     "env steps per run | episodes per run | calls per run | figure |",
     "|---|---|---|---|---|---|---|---|---|---|",
 ]
-
-
-def _millions(values: list[float]) -> str:
-    lo, hi = min(values) / 1e6, max(values) / 1e6
-    return f"{lo:.1f}M" if round(lo, 1) == round(hi, 1) else f"{lo:.1f}-{hi:.1f}M"
 
 
 def _span(values: list[int]) -> str:
@@ -74,8 +73,8 @@ def lines(results: Path, figures: Path, base: Path = ROOT) -> list[str]:
                     f"| {manifest['artefact']} | {recipe} | {r['label']} | "
                     f"{len(done)} of {len(seeds)} ({', '.join(map(str, done))}) | "
                     f"{float(r['mean']):.3f} [{float(r['mean_low']):.3f}, "
-                    f"{float(r['mean_high']):.3f}] | {paper} | {_millions(frames)} | "
-                    f"{_millions(episodes)} | {_span(calls)} | {fig} |"
+                    f"{float(r['mean_high']):.3f}] | {paper} | {millions(frames)} | "
+                    f"{millions(episodes)} | {_span(calls)} | {fig} |"
                 )
     return rows
 
