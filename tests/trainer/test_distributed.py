@@ -54,7 +54,7 @@ def _in_process_batch(trainer):
         s = worker_seed(trainer.cfg.seed, w)
         worker = SliceWorker(functools.partial(make_worker_env, plain, per, s), cfg=plain,
                              seed=s + 1, frames_per_batch=FRAMES // 2,
-                             exclude=trainer._unread_entries())  # fmt: skip
+                             exclude=trainer.unread_entries)  # fmt: skip
         worker.sync(trainer.actor.state_dict(), trainer.env.task_probs)
         batches.append(worker.next().clone())
     return batches
@@ -92,7 +92,7 @@ def test_ray_workers_collect_what_the_same_workers_collect_here_with_the_learner
             s = worker_seed(trainer.cfg.seed, w)
             worker = SliceWorker(functools.partial(make_worker_env, plain, N_ENVS // 2, s),
                                  cfg=plain, seed=0, frames_per_batch=FRAMES // 2,
-                                 exclude=trainer._unread_entries())  # fmt: skip
+                                 exclude=trainer.unread_entries)  # fmt: skip
             worker.load_state_dict(state["workers"][w])
             worker.sync(trainer.actor.state_dict(), probs)
             here.append(worker.next().clone())

@@ -36,6 +36,7 @@ __all__ = [
     "make_optimizer",
     "make_curriculum",
     "make_collector",
+    "unread_entries",
     "LinearDecay",
 ]
 
@@ -226,6 +227,23 @@ def make_curriculum(curriculum_cfg, env: SketchEnv) -> CurriculumSampler:
         length_bound=c.length_bound, weighting=c.weighting, task_names=env.task_names,
         period=c.period,
     )  # fmt: skip
+
+
+def unread_entries(env: SketchEnv, agent) -> tuple[str, ...]:
+    """The dense ``observation``, where no module of an on-policy ``agent`` reads it (the
+    sparse layers read the world's non-zeros): the collector need not store it. A replay
+    learner keeps what it is given, a norm reads the observation, and a loss without
+    ``in_keys`` may read it: then nothing is left out."""
+    loss = agent.loss
+    if (agent.learner is not None or getattr(agent.policy, "norm", None) is not None
+            or not hasattr(loss, "in_keys")):  # fmt: skip
+        return ()
+    reads = {*agent.actor.in_keys, *loss.in_keys, *getattr(loss, "minibatch_keys", ())}
+    if agent.critic is not None:
+        reads |= set(agent.critic.in_keys)
+    dense = "observation" in env.observation_spec.keys()
+    unread = dense and not reads & {"observation", ("next", "observation")}
+    return ("observation",) if unread else ()
 
 
 def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclude=()):

@@ -30,6 +30,7 @@ from torchrl_sketch.trainer.builders import (
     make_curriculum,
     make_optimizer,
     make_sketch_env,
+    unread_entries,
 )
 from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe
 from torchrl_sketch.trainer.distributed import DistributedCollector
@@ -135,25 +136,11 @@ class Trainer:
         self._plotted_at = -float("inf")  # when learning_curve.png was last drawn
         self.logger = make_logger(cfg.logger, self.run_dir)
         log_config(self.logger, cfg)
+        self.unread_entries = unread_entries(self.env, agent)  # left out of every batch
         self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg,
-                                        exclude=self._unread_entries())  # fmt: skip
+                                        exclude=self.unread_entries)  # fmt: skip
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
-
-    def _unread_entries(self) -> tuple[str, ...]:
-        """The dense ``observation``, where no module of an on-policy agent reads it (the
-        sparse layers read the world's non-zeros): the collector need not store it. A replay
-        learner keeps what it is given, a norm reads the observation, and a loss without
-        ``in_keys`` may read it: then nothing is left out."""
-        if (self.learner is not None or getattr(self.policy, "norm", None) is not None
-                or not hasattr(self.loss, "in_keys")):  # fmt: skip
-            return ()
-        reads = {*self.actor.in_keys, *self.loss.in_keys, *getattr(self.loss, "minibatch_keys", ())}
-        if self.critic is not None:
-            reads |= set(self.critic.in_keys)
-        dense = "observation" in self.env.observation_spec.keys()
-        unread = dense and not reads & {"observation", ("next", "observation")}
-        return ("observation",) if unread else ()
 
     def _start_from(self, c) -> None:
         if c.resume and c.init:
