@@ -12,7 +12,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_sketch.sketch import SketchEnv
 
-__all__ = ["EVAL_MODES", "exploration_for", "evaluate"]
+__all__ = ["EVAL_MODES", "exploration_for", "evaluate", "final_episodes", "final_minutes"]
 
 EVAL_MODES = {"sample": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC}
 
@@ -27,6 +27,25 @@ def exploration_for(mode: str) -> ExplorationType:
 
 
 @torch.no_grad()
+def final_episodes(cfg) -> int:
+    """Episodes per task of a run's final evaluation: ``eval.final_episodes_per_task``, else
+    ``eval.episodes_per_task``."""
+    e = cfg.eval
+    n = e.episodes_per_task if e.final_episodes_per_task is None else e.final_episodes_per_task
+    if n < 1:
+        raise ValueError(f"eval.final_episodes_per_task={n}: expected at least one episode")
+    return int(n)
+
+
+def final_minutes(cfg) -> float | None:
+    """A run's final evaluation time limit: ``eval.final_minutes``, else 10% of a time-bounded
+    run's budget (at least a minute), else none."""
+    if cfg.eval.final_minutes is not None:
+        return cfg.eval.final_minutes
+    budget = cfg.collector.max_minutes
+    return None if budget is None else max(1.0, 0.1 * budget)
+
+
 def evaluate(
     env: SketchEnv,
     actor: nn.Module,

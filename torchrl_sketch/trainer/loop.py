@@ -34,7 +34,12 @@ from torchrl_sketch.trainer.builders import (
 )
 from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe
 from torchrl_sketch.trainer.distributed import DistributedCollector
-from torchrl_sketch.trainer.evaluate import evaluate, exploration_for
+from torchrl_sketch.trainer.evaluate import (
+    evaluate,
+    exploration_for,
+    final_episodes,
+    final_minutes,
+)
 from torchrl_sketch.trainer.logging import (
     close_logger,
     log_config,
@@ -267,27 +272,18 @@ class Trainer:
                 "train_per_task": dict(zip(self.env.task_names, rate.tolist()))}  # fmt: skip
 
     def final_episodes(self) -> int:
-        """Episodes per task of the final evaluation: ``eval.final_episodes_per_task``, else
-        ``eval.episodes_per_task``."""
-        e = self.cfg.eval
-        n = e.episodes_per_task if e.final_episodes_per_task is None else e.final_episodes_per_task
-        if n < 1:
-            raise ValueError(f"eval.final_episodes_per_task={n}: expected at least one episode")
-        return int(n)
+        """Episodes per task of the final evaluation (:func:`final_episodes`)."""
+        return final_episodes(self.cfg)
 
     def final_minutes(self) -> float | None:
-        """The final evaluation's time limit: ``eval.final_minutes``, else 10% of a
-        time-bounded run's budget (at least a minute), else none."""
-        if self.cfg.eval.final_minutes is not None:
-            return self.cfg.eval.final_minutes
-        budget = self.cfg.collector.max_minutes
-        return None if budget is None else max(1.0, 0.1 * budget)
+        """The final evaluation's time limit (:func:`final_minutes`)."""
+        return final_minutes(self.cfg)
 
     def finish(self) -> dict[str, Any]:
         """Ends the run: releases the collector, then the final evaluation (its own progress
-        bar, within :meth:`final_minutes`): appended
-        to the history as the row ``final``, plotted, logged, written to the run folder as
-        ``final.json``; then the logger is closed. Returns the row."""
+        bar, within :meth:`final_minutes`): appended to the history as the row ``final``,
+        plotted, logged, written to the run folder as ``final.json``; then the logger is
+        closed. Returns the row."""
         from tqdm.auto import tqdm
 
         self.shutdown()  # the run's collection is over: its workers, if any, are released
