@@ -3,7 +3,8 @@
 :class:`CliffEnv` wires the world's pieces together: its paths as data (``rules.py``), the
 MuJoCo model and its stepping (``physics.py``, ``assets/cliff_ant.xml``), the path geometry
 (``paths.py``), the reward table and terms (``reward.py``), the start states beyond the paper's
-(``starts.py``) and drawing (``render.py``).
+(``starts.py``), reading and setting the ants' physics state (``state.py``) and drawing
+(``render.py``).
 
 **Observation** ``"observation"`` (float32, 56):
 
@@ -34,7 +35,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Bounded, TensorSpec, Unbounded
 
 from ..base import TaskWorld
@@ -44,13 +45,14 @@ from .physics import CONTROL, FRAME_SKIP, FULL, N_MOTORS, ant_mjcf, default_thre
 from .reward import CliffReward, RewardTerms
 from .rules import CliffRules, load_cliff_rules
 from .starts import StartStates
+from .state import PhysicsState
 
 __all__ = ["CliffEnv"]
 
 WINDOW = 5  # side of the tile window in the observation
 
 
-class CliffEnv(PathGeometry, RewardTerms, StartStates, TaskWorld):
+class CliffEnv(PathGeometry, RewardTerms, StartStates, PhysicsState, TaskWorld):
     """Batched cliff world (paper §4.2) over MuJoCo, as a stateful TorchRL environment.
 
     Every row is one ant on its own path of tiles; see the module docstring for the MJCF, the
@@ -378,53 +380,6 @@ class CliffEnv(PathGeometry, RewardTerms, StartStates, TaskWorld):
         return {"observation": obs.to(device=self.device, dtype=self.obs_dtype)}
 
     # ------------------------------------------------------------------ explicit state
-    def physics_state(self) -> TensorDict:
-        """``qpos`` (B, 15) and ``qvel`` (B, 14) of every row (float64 copies)."""
-        st = torch.from_numpy(self._state.copy())
-        return TensorDict(
-            {
-                "qpos": st[:, self._qpos_at : self._qvel_at],
-                "qvel": st[:, self._qvel_at : self._qvel_at + self.nv],
-            },
-            batch_size=self.batch_size,
-        )
-
-    def set_physics_state(
-        self,
-        qpos: torch.Tensor,
-        qvel: torch.Tensor | None = None,
-        rows: torch.Tensor | Sequence[int] | None = None,
-    ) -> None:
-        """Moves the ants of ``rows`` (default: all) to ``qpos`` / ``qvel`` (one row each).
-
-        The path coordinate is recomputed at the new place (held if it is off the path), so the
-        next step's progress reward counts only the motion of that step (a teleport is not
-        progress).
-
-        Examples:
-            >>> env = CliffEnv(batch_size=[1], seed=0)
-            >>> _ = env.reset()
-            >>> q = env.physics_state()["qpos"]
-            >>> q[:, 2] = -5.0  # below the tiles
-            >>> env.set_physics_state(q)
-            >>> bool(env.failed()[0])
-            True
-        """
-        rows = torch.arange(self.num_envs) if rows is None else torch.as_tensor(rows).reshape(-1)
-        n = rows.numel()
-        qpos = torch.as_tensor(qpos).detach().cpu().double().reshape(n, -1)
-        if qpos.shape[1] != self.nq or not torch.isfinite(qpos).all():
-            raise ValueError(f"qpos must be finite with shape ({n}, {self.nq})")
-        idx = rows.numpy()
-        self._state[idx, self._qpos_at : self._qvel_at] = qpos.numpy()
-        if qvel is not None:
-            qvel = torch.as_tensor(qvel).detach().cpu().double().reshape(n, -1)
-            if qvel.shape[1] != self.nv or not torch.isfinite(qvel).all():
-                raise ValueError(f"qvel must be finite with shape ({n}, {self.nv})")
-            self._state[idx, self._qvel_at : self._qvel_at + self.nv] = qvel.numpy()
-        # a teleport pays no progress, so fall_forfeits_progress must not take it back either
-        self.start_progress[rows] += self._update_progress(rows)
-
     def tile_centers(self, index: int = 0) -> torch.Tensor:
         """World xy (metres) of the tiles of row ``index`` in path order: the tail behind the
         start (``start_tile`` of them, from its far end), the start, ..., the goal."""
