@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 
 from tests.helpers import assert_resume_exact, cliff_cfg
-from torchrl_sketch.modules.joint import SketchEncoding
+from torchrl_sketch.modules.joint import JointNet, SketchEncoding
+from torchrl_sketch.modules.sparse import embedding_sum
 from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.builders import make_sketch_env
 
@@ -63,6 +64,19 @@ def test_sparse_and_dense_first_layers_are_the_same_function():
     sparse.policy.load_state_dict(dense.policy.state_dict())
     td = sparse.env.reset()
     torch.testing.assert_close(_logits(sparse, td), _logits(dense, td))
+
+
+def test_the_encoding_goes_right_after_each_rows_last_non_zero_and_sums_the_same_bits():
+    index = torch.tensor([[3, 5, 0, 0], [1, 0, 0, 0], [2, 4, 6, 7]], dtype=torch.int16)
+    value = torch.tensor([[1, 2, 0, 0], [0, 0, 0, 0], [1, 0, 3, 1]], dtype=torch.uint8)
+    extra_index, extra_value = torch.tensor([[8, 9]] * 3), torch.tensor([[1.0, 0.0]] * 3)
+    wide_index, wide_value = JointNet._append(index, value, extra_index, extra_value)
+    assert wide_index.tolist() == [[3, 5, 8, 9, 0, 0], [8, 9, 0, 0, 0, 0], [2, 4, 6, 7, 8, 9]]
+    assert wide_value.tolist() == [[1, 2, 1, 0, 0, 0], [1, 0, 0, 0, 0, 0], [1, 0, 3, 1, 1, 0]]
+    table, bias = torch.randn(10, 33), torch.randn(1, 33)
+    appended = (torch.cat([index.long(), extra_index], 1), torch.cat([value.float(), extra_value], 1))
+    assert torch.equal(embedding_sum(*appended, table, None, bias),
+                       embedding_sum(wide_index, wide_value, table, None, bias))  # fmt: skip
 
 
 def test_resume_is_exact(tmp_path):

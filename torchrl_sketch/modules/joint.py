@@ -137,6 +137,21 @@ class JointNet(nn.Module):
         self.stack, self.encoding, self.norm = stack, encoding, norm
         self.in_dim, self.sparse = int(in_dim), bool(sparse)
 
+    @staticmethod
+    def _append(index, value, extra_index, extra_value) -> tuple[torch.Tensor, torch.Tensor]:
+        """The rows' entries with ``extra`` placed right after each row's last non-zero and
+        the padding after them. The sparse kernels stop at a row's last non-zero, so they read
+        about 35 entries of a crafting row instead of all 120; the sum runs in the same order
+        as with ``extra`` appended after the padding (which adds exact zeros)."""
+        n, w = index.shape
+        k = extra_index.shape[1]
+        cols = torch.arange(1, w + 1, device=index.device)
+        end = torch.where(value != 0, cols, torch.zeros_like(cols)).amax(1, keepdim=True)
+        wide_index = torch.cat([index.long(), index.new_zeros(n, k, dtype=torch.long)], 1)
+        wide_value = torch.cat([value.float(), value.new_zeros(n, k, dtype=torch.float)], 1)
+        at = end + torch.arange(k, device=index.device)
+        return wide_index.scatter_(1, at, extra_index), wide_value.scatter_(1, at, extra_value)
+
     def forward(self, *inputs: torch.Tensor):
         k = self.encoding.n_inputs
         features, encoded = inputs[:-k], inputs[-k:]
@@ -150,8 +165,7 @@ class JointNet(nn.Module):
         n = enc_index.shape[0]
         if self.sparse:
             index, value = (f.reshape(n, f.shape[-1]) for f in features)
-            wide = (torch.cat([index.long(), enc_index + self.in_dim], 1),
-                    torch.cat([value.float(), enc_value], 1))  # fmt: skip
+            wide = self._append(index, value, enc_index + self.in_dim, enc_value)
         else:
             x = features[0].reshape(n, self.in_dim).float()
             if self.norm is not None:
