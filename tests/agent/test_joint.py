@@ -74,7 +74,10 @@ def test_the_encoding_goes_right_after_each_rows_last_non_zero_and_sums_the_same
     assert wide_index.tolist() == [[3, 5, 8, 9, 0, 0], [8, 9, 0, 0, 0, 0], [2, 4, 6, 7, 8, 9]]
     assert wide_value.tolist() == [[1, 2, 1, 0, 0, 0], [1, 0, 0, 0, 0, 0], [1, 0, 3, 1, 1, 0]]
     table, bias = torch.randn(10, 33), torch.randn(1, 33)
-    appended = (torch.cat([index.long(), extra_index], 1), torch.cat([value.float(), extra_value], 1))
+    appended = (
+        torch.cat([index.long(), extra_index], 1),
+        torch.cat([value.float(), extra_value], 1),
+    )
     assert torch.equal(embedding_sum(*appended, table, None, bias),
                        embedding_sum(wide_index, wide_value, table, None, bias))  # fmt: skip
 
