@@ -122,3 +122,17 @@ def test_evaluation_uses_the_evaluation_epsilon():
     assert float(t.eval_actor[-1].eps) == 0.0 and float(t.actor[-1].eps) == 1.0
     per_task = t.evaluate()
     assert per_task.shape == (len(t.env.task_names),)
+
+
+def test_minibatches_drawn_together_are_the_rows_of_one_draw_per_step():
+    t = Trainer(cfg())
+    t.train()
+    learner, b = t.learner, t.learner.batch_size
+    torch.manual_seed(11)
+    drawn = learner._draw(3)
+    torch.manual_seed(11)
+    one_by_one = [learner.buffer.sample(b) for _ in range(3)]
+    assert drawn.shape == (3 * b,)
+    for i, sample in enumerate(one_by_one):
+        assert torch.equal(drawn["index"][i * b : (i + 1) * b], sample["index"])
+        assert (drawn[i * b : (i + 1) * b] == sample).all()

@@ -25,6 +25,8 @@ from torchrl_sketch.optim import clip_grad_norm_
 
 __all__ = ["ReplayLearner", "compact"]
 
+_DRAW_STEPS = 32  # gradient steps whose minibatches are drawn together (8k rows at 256)
+
 
 def compact(value: torch.Tensor) -> torch.Tensor:
     """``value`` in a smaller dtype that holds it exactly (uint8 or float16 for floats, int16
@@ -103,9 +105,15 @@ class ReplayLearner:
 
     def _make_buffer(self) -> TensorDictReplayBuffer:
         return TensorDictReplayBuffer(
-            storage=LazyTensorStorage(self.buffer_size), sampler=RandomSampler(),
-            batch_size=self.batch_size,
+            storage=LazyTensorStorage(self.buffer_size), sampler=RandomSampler()
         )  # fmt: skip
+
+    def _draw(self, steps: int) -> TensorDictBase:
+        """The minibatches of ``steps`` gradient steps, drawn and gathered at once: the same
+        rows as ``steps`` draws of ``batch_size`` (one ``randint`` stream, and the buffer does
+        not change between the steps of an update), with one gather per entry instead of one
+        per entry and step."""
+        return self.buffer.sample(steps * self.batch_size)
 
     def eps_at(self, frames: int) -> float:
         """The exploration rate after ``frames`` env steps."""
@@ -128,8 +136,11 @@ class ReplayLearner:
         n_steps = max(1, round(self.replay_ratio * batch.numel() / self.batch_size))
         stats: dict[str, float] = {"buffer": float(len(self.buffer)), "loss": float("nan")}
         if len(self.buffer) >= self.learn_starts:
-            for _ in range(n_steps):
-                out = self.loss(self.buffer.sample())
+            for i in range(n_steps):
+                if i % _DRAW_STEPS == 0:  # the minibatches of the next steps, in one draw
+                    drawn = self._draw(min(_DRAW_STEPS, n_steps - i))
+                j = i % _DRAW_STEPS * self.batch_size
+                out = self.loss(drawn[j : j + self.batch_size])
                 trainer.check_finite(out)
                 trainer.optim.zero_grad(set_to_none=True)
                 out["loss"].backward()
