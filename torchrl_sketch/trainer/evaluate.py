@@ -26,7 +26,6 @@ def exploration_for(mode: str) -> ExplorationType:
     return EVAL_MODES[mode]
 
 
-@torch.no_grad()
 def final_episodes(cfg) -> int:
     """Episodes per task of a run's final evaluation: ``eval.final_episodes_per_task``, else
     ``eval.episodes_per_task``."""
@@ -46,6 +45,7 @@ def final_minutes(cfg) -> float | None:
     return None if budget is None else max(1.0, 0.1 * budget)
 
 
+@torch.no_grad()
 def evaluate(
     env: SketchEnv,
     actor: nn.Module,
