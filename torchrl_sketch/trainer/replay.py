@@ -115,6 +115,11 @@ class ReplayLearner:
         per entry and step."""
         return self.buffer.sample(steps * self.batch_size)
 
+    def _minibatches(self, steps: int):
+        """The minibatches of ``steps`` gradient steps, :data:`_DRAW_STEPS` at a draw."""
+        for first in range(0, steps, _DRAW_STEPS):
+            yield from self._draw(min(_DRAW_STEPS, steps - first)).split(self.batch_size)
+
     def eps_at(self, frames: int) -> float:
         """The exploration rate after ``frames`` env steps."""
         done = min(frames / self.eps_frames, 1.0)
@@ -136,11 +141,8 @@ class ReplayLearner:
         n_steps = max(1, round(self.replay_ratio * batch.numel() / self.batch_size))
         stats: dict[str, float] = {"buffer": float(len(self.buffer)), "loss": float("nan")}
         if len(self.buffer) >= self.learn_starts:
-            for i in range(n_steps):
-                if i % _DRAW_STEPS == 0:  # the minibatches of the next steps, in one draw
-                    drawn = self._draw(min(_DRAW_STEPS, n_steps - i))
-                j = i % _DRAW_STEPS * self.batch_size
-                out = self.loss(drawn[j : j + self.batch_size])
+            for minibatch in self._minibatches(n_steps):
+                out = self.loss(minibatch)
                 trainer.check_finite(out)
                 trainer.optim.zero_grad(set_to_none=True)
                 out["loss"].backward()
