@@ -1,13 +1,13 @@
 """The checks a run's config passes at start-up beyond its types (which
 :mod:`torchrl_sketch.trainer.config` enforces): a recipe made for the world, known modes that
-fit together, a device this machine has. Each refuses with a :class:`ConfigError` naming the
-value and what was expected."""
+fit together, a device this machine has, sizes that fit together. Each refuses with a
+:class:`ConfigError` naming the value and what was expected."""
 
 from __future__ import annotations
 
 from torchrl_sketch.trainer.config import ConfigError
 
-__all__ = ["RECIPE_WORLDS", "check_recipe", "check_modes", "check_device"]
+__all__ = ["RECIPE_WORLDS", "check_recipe", "check_modes", "check_device", "check_sizes"]
 
 # the worlds each recipe of conf/recipe/ is made for
 RECIPE_WORLDS = {
@@ -79,3 +79,19 @@ def check_device(name: str):
     elif device.type != "cpu" and not getattr(torch, device.type).is_available():
         raise ConfigError(f"device={name!r}: no {device.type} device on this machine")
     return device
+
+
+def check_sizes(cfg) -> None:
+    """Refuses a thread count or a number of worlds below one, and a batch that is not a
+    positive multiple of the worlds (the slice collectors step every world alike; whole
+    episodes need only a positive batch)."""
+    if cfg.threads is not None and cfg.threads < 1:
+        raise ConfigError(f"threads={cfg.threads}: expected a positive number of threads")
+    if cfg.env.n_envs < 1:
+        raise ConfigError(f"env.n_envs={cfg.env.n_envs}: expected at least one env")
+    frames, episodic = cfg.collector.frames_per_batch, cfg.collector.mode == "episodes"
+    if frames < 1 or (not episodic and frames % cfg.env.n_envs):
+        raise ConfigError(
+            f"collector.frames_per_batch={frames} must be a positive multiple "
+            f"of env.n_envs={cfg.env.n_envs}"
+        )

@@ -32,7 +32,7 @@ from torchrl_sketch.trainer.builders import (
     make_sketch_env,
     unread_entries,
 )
-from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe
+from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe, check_sizes
 from torchrl_sketch.trainer.distributed import DistributedCollector
 from torchrl_sketch.trainer.evaluate import (
     evaluate,
@@ -81,25 +81,15 @@ class Trainer:
         check_recipe(cfg)
         check_modes(cfg)
         self.device = check_device(cfg.device)
+        check_sizes(cfg)
         self.seed = cfg.seed
         torch.manual_seed(self.seed)
         if cfg.threads is not None:  # 1 is the robust choice on a machine shared with others
-            if cfg.threads < 1:
-                raise ValueError(f"threads={cfg.threads}: expected a positive number of threads")
             torch.set_num_threads(cfg.threads)
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.progress = progress
         self.frames_per_batch = cfg.collector.frames_per_batch
-        if cfg.env.n_envs < 1:
-            raise ValueError(f"env.n_envs={cfg.env.n_envs}: expected at least one env")
         self.episodic = cfg.collector.mode == "episodes"
-        if self.frames_per_batch < 1 or (
-            not self.episodic and self.frames_per_batch % cfg.env.n_envs
-        ):
-            raise ValueError(
-                f"collector.frames_per_batch={self.frames_per_batch} must be a positive multiple "
-                f"of env.n_envs={cfg.env.n_envs}"
-            )
         exploration_for(cfg.eval.mode)  # a bad mode fails here, not at the first evaluation
         self.final_episodes()  # as a bad final evaluation size
         # distributed: the workers step the worlds; this one world gives specs and task names
@@ -238,18 +228,16 @@ class Trainer:
         return True
 
     # ------------------------------------------------------------------ main loop
-    def _done(self) -> bool:
+    def _bounds(self) -> list[tuple[float, float | None]]:
+        """(spent, limit) of each of the run's bounds: updates, env steps, episodes, seconds."""
         c = self.cfg.collector
-        return (
-            (c.max_updates is not None and self.updates >= c.max_updates)
-            or (c.max_frames is not None and self.frames >= c.max_frames)
-            or (c.max_episodes is not None and self.episodes >= c.max_episodes)
-            or (c.max_minutes is not None and self.elapsed >= 60 * c.max_minutes)
-        )
+        seconds = None if c.max_minutes is None else 60 * c.max_minutes
+        return [(self.updates, c.max_updates), (self.frames, c.max_frames),
+                (self.episodes, c.max_episodes), (self.elapsed, seconds)]  # fmt: skip
 
     def budget_spent(self) -> bool:
-        """Whether a stop criterion holds already (a run resumed at the end of its budget)."""
-        return self._done()
+        """Whether a stop criterion holds (also: a run resumed at the end of its budget)."""
+        return any(lim is not None and cur >= lim for cur, lim in self._bounds())
 
     def evaluate(self, episodes_per_task: int | None = None, **kwargs) -> torch.Tensor:
         """Per-task completion now, on fresh worlds, without touching the training RNG streams,
@@ -331,9 +319,7 @@ class Trainer:
 
     def _progress(self) -> float | None:
         """The fraction of the run done: the largest over its bounds (None: unbounded)."""
-        c = self.cfg.collector
-        bounds = [(self.updates, c.max_updates), (self.frames, c.max_frames),
-                  (self.episodes, c.max_episodes), (self.elapsed / 60, c.max_minutes)]  # fmt: skip
+        bounds = self._bounds()
         done = [cur / lim for cur, lim in bounds if lim is not None and lim > 0]
         if any(lim is not None and lim <= 0 for _, lim in bounds):
             return 1.0
@@ -373,7 +359,7 @@ class Trainer:
         start = time.perf_counter() - self.elapsed
         iterator = iter(self.collector)
         overlap = isinstance(self.collector, OverlapCollector)
-        while not self._done():
+        while not self.budget_spent():
             batch = next(iterator)
             if self.episodic:  # every step the worlds took, every episode of the rounds
                 self.frames += self.collector.env_steps
