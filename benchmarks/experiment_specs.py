@@ -37,8 +37,9 @@ class Experiment:
 
 
 T1 = "Table 1, multitask"
+MODULAR = 0.89  # the paper's Table 1: the modular agent, multitask
 AGENTS = {
-    "modular": Arm("modular", {"agent": "modular"}, paper=0.89, paper_label=T1),
+    "modular": Arm("modular", {"agent": "modular"}, paper=MODULAR, paper_label=T1),
     "independent": Arm("independent", {"agent": "independent"}, paper=0.44, paper_label=T1),
     "joint": Arm("joint", {"agent": "joint"}, paper=0.49, paper_label=T1),
     # every task active from the start: the option-critic's best curriculum (paper §4.3)
@@ -55,14 +56,14 @@ FULL = "the full model: Table 1, multitask"
 # hidden layers (the improved recipe's MLP critic is for the state-reading ones)
 CONSTANT = {"agent.critic_hidden": "null"}
 CRITICS = {
-    "task_state": Arm("task+state", {"agent": "modular"}, {"agent.critic": "task+state"}, 0.89, FULL),
+    "task_state": Arm("task+state", {"agent": "modular"}, {"agent.critic": "task+state"}, MODULAR, FULL),
     "state": Arm("state", {"agent": "modular"}, {"agent.critic": "state"}),
     "task": Arm("task", {"agent": "modular"}, {"agent.critic": "task", **CONSTANT}),
-    "none": Arm("none", {"agent": "modular"}, {"agent.critic": "none", **CONSTANT}, 0.445,
-                "§4.4: below half the full critic's after 3M episodes"),
+    "none": Arm("none", {"agent": "modular"}, {"agent.critic": "none", **CONSTANT},
+                MODULAR / 2, "§4.4: below half the full critic's after 3M episodes"),
 }  # fmt: skip
 CURRICULA = {
-    "full": Arm("len+wgt (full)", {"agent": "modular", "curriculum": "default"}, paper=0.89,
+    "full": Arm("len+wgt (full)", {"agent": "modular", "curriculum": "default"}, paper=MODULAR,
                 paper_label=FULL),
     "no_length": Arm("wgt (no length bound)", {"agent": "modular", "curriculum": "no_length"}),
     "no_weight": Arm("len (no weighting)", {"agent": "modular", "curriculum": "no_weight"}),
