@@ -7,14 +7,16 @@ steps used and the wall-clock, and writes the learning curve (completion against
 
 Usage:
     python benchmarks/cliff_multitask.py [--tasks all|single|"path 0,path 1"] [--minutes 10]
-        [--target 0.8] [overrides ...]
+        [--target 0.8] [--figure benchmarks/figures/cliff_all_paths.png] [overrides ...]
 
 ``--tasks single`` trains on the four single-segment paths (north, east, south, west) only.
 Extra arguments are Hydra overrides (e.g. ``threads=1 env.n_threads=1 seed=1``);
 ``checkpoint.init=PATH`` starts from another run's policy (a curriculum stage: the single-segment
 paths, then all of them), whose env steps and minutes then count in the totals. The last line
 reads ``cliff multitask [<agent>]: mean completion <M> after <S> env steps in <T> min``
-(``--agent`` picks modular, independent, joint or option_critic).
+(``--agent`` picks modular, independent, joint or option_critic). Besides the per-path curves
+(``learning_curve_steps.png``), ``completion_by_segments.png`` (and ``--figure``) shows the mean
+over all paths and over the paths of each segment count, with the curriculum's ℓ_max.
 """
 
 from __future__ import annotations
@@ -130,6 +132,59 @@ def print_outcomes(table: dict[str, dict]) -> None:
     )
 
 
+def plot_by_segments(history: list[dict], segments: dict[str, int], path: Path, title: str,
+                     x: str = "frames_total") -> list[Path]:  # fmt: skip
+    """Writes ``path`` (PNG) and its SVG: the evaluations' mean completion against env steps
+    over every path and over the paths of each segment count (``segments``: path name ->
+    sketch length), the final evaluation as stars, the curriculum's ℓ_max on the right axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [h for h in history if h.get("per_task")]
+    if not rows:
+        return []
+    xs = [h.get(x, h["frames"]) for h in rows]
+    periodic = [i for i, h in enumerate(rows) if "update" in h]  # the last row may be the final
+    final = [i for i in range(len(rows)) if i not in periodic]
+    groups = [("all paths", list(segments))] + [
+        (f"{n}-segment paths", [t for t, k in segments.items() if k == n])
+        for n in sorted(set(segments.values()))
+    ]
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    colours = ["black", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]
+    for (label, names), colour in zip(groups, colours):
+        ys = [sum(h["per_task"][t] for t in names) / len(names) for h in rows]
+        wide = 2.2 if label == "all paths" else 1.2
+        ax.plot([xs[i] for i in periodic], [ys[i] for i in periodic], "-", lw=wide, color=colour,
+                label=f"{label} ({len(names)})")  # fmt: skip
+        ax.plot([xs[i] for i in final], [ys[i] for i in final], "*", ms=12, color=colour)
+    if final:
+        ax.plot([], [], "k*", ms=10, ls="none", label="final evaluation")
+    ax.set_xlabel("env steps (0.05 s each)")
+    ax.set_ylabel("completion (fresh episodes, paper's start)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    if any("l_max" in rows[i] for i in periodic):
+        right = ax.twinx()
+        right.step([xs[i] for i in periodic], [rows[i].get("l_max", 0) for i in periodic],
+                   where="post", color="grey", ls=":", lw=1.2)  # fmt: skip
+        right.set_ylabel("curriculum ℓ_max (segments)", color="grey")
+        right.set_ylim(0, max(segments.values()) + 0.5)
+        ax.plot([], [], color="grey", ls=":", label="curriculum ℓ_max (right)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(f"{title}\n{max(xs):,} env steps, {rows[-1].get('episodes', 0):,} episodes",
+                 fontsize=10)  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    for out in (path.with_suffix(".png"), path.with_suffix(".svg")):
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+        written.append(out)
+    plt.close(fig)
+    return written
+
+
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tasks", default="all", help="all | single | comma-separated path names")
@@ -157,6 +212,12 @@ def main(argv: list[str] | None = None) -> dict:
         "--eval-envs", type=int, default=64, help="ants stepped together in the final evaluation"
     )
     p.add_argument("--out", default="outputs/bench_cliff_multitask")
+    p.add_argument(
+        "--figure",
+        default=None,
+        help="also write the completion-by-segments figure here (PNG and SVG), e.g. "
+        "benchmarks/figures/cliff_all_paths.png",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
@@ -220,6 +281,12 @@ def main(argv: list[str] | None = None) -> dict:
         trainer.history, names, curve, f"{args.agent} agent, cliff world ({args.tasks} paths)",
         x="frames_total", xlabel="env steps (0.05 s each)", legend="upper left",
     )  # fmt: skip
+    rules = load_cliff_rules(cfg["env"].get("rules"))
+    segments = {t.name: len(t.sketch) for t in rules.tasks if t.name in names}
+    title = f"{args.agent} agent, cliff world ({args.tasks} paths)"
+    figures = plot_by_segments(trainer.history, segments, out / "completion_by_segments.png", title)
+    if args.figure:
+        figures += plot_by_segments(trainer.history, segments, Path(args.figure), title)
     print(format_table(names, per_task))
     print(
         f"evaluated with eval.mode={trainer.cfg.eval.mode}; with eval.mode={other}: mean completion "
@@ -241,7 +308,7 @@ def main(argv: list[str] | None = None) -> dict:
         f"{frames:,} env steps in {total_minutes:.1f} min ({call_minutes:.1f} in this call; "
         f"{summary['fps']:,.0f} env steps/s end to end, "
         f"evaluations included); final evaluation: {args.eval_episodes} episodes per path; "
-        f"curve: {curve}"
+        f"curves: {', '.join(str(f) for f in [curve, *figures])}"
     )
     result = {"agent": args.agent, "tasks": names, "mean": mean, "per_task": dict(zip(names, per_task)),
               "episodes": summary["episodes"] + warm["episodes"], "frames": frames,

@@ -90,8 +90,8 @@ TABLE1_AGENTS = ("modular", "joint", "independent", "option_critic")
 UNBOUNDED = ["collector.max_minutes=null", "collector.max_updates=null"]
 # full: the faithful recipe's 3M episodes (the authors' N_ITERS, the paper's "after 3 million
 # episodes"); the improved recipe's env steps where the modular agent reaches the paper's
-# 0.89 (crafting, 1.1M episodes) and 0.9 (maze, 0.8M); the cliff recipe's 14M (its learning
-# rate's decay). smoke: a few thousand env steps and the final evaluation (Fig. 4c, whose
+# 0.89 (crafting, 1.1M episodes) and 0.9 (maze, 0.8M); the cliff recipe's 50M (its learning
+# rate's decay, a tenth of the authors' budget). smoke: a few thousand env steps and the final evaluation (Fig. 4c, whose
 # point is the curve's steps, also one periodic evaluation).
 # the final evaluation of a full run: at least 500 fresh episodes per task (sampled actions)
 FINAL = "eval.final_episodes_per_task=500"
@@ -104,9 +104,8 @@ BUDGETS = {
                                 "eval.every=500", FINAL],
         ("maze", "faithful"): ["collector.max_episodes=3000000", "collector.max_frames=null",
                                "eval.every=500", FINAL],
-        ("cliff", "cliff"): ["collector.max_frames=14000000", "collector.max_episodes=null",
-                             "env.n_threads=1", "eval.every=200", "eval.episodes_per_task=8",
-                             "eval.n_envs=64", "eval.final_episodes_per_task=32"],
+        ("cliff", "cliff"): ["collector.max_frames=50000000", "collector.max_episodes=null",
+                             "env.n_threads=1", "eval.final_episodes_per_task=32"],
     },
     "smoke": {
         "craft": ["env.n_envs=8", "collector.frames_per_batch=800"],

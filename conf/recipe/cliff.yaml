@@ -11,7 +11,13 @@ defaults:
   - override /optim: adam
 
 env:
-  n_envs: 32
+  n_envs: 128               # ants per update (8,192 env steps per batch)
+  max_subtask_steps: 150    # a trained ant takes 68 steps for 3 tiles on average, 104 at most
+  # training starts that look like a hand-over (evaluation keeps the paper's start)
+  start_yaw: 1.57           # heading uniform in +-90 degrees
+  start_offset: 0.3         # up to 0.3 tiles off the tile's middle per axis
+  start_speed: 0.5          # up to 0.5 m/s in any direction
+  start_tail: 3             # up to 3 tiles of path behind the ant, straight or turning
   reward:
     progress: 60.0          # per 3 m tile: Ant-v5's 20 per metre
     alive: 1.0              # Ant-v5's healthy reward
@@ -27,16 +33,20 @@ loss:
   minibatches: 8
 optim:
   lr: 3.0e-4
-  lr_final: 0.0             # decayed linearly over 14M env steps
-  anneal_frames: 14000000
+  lr_final: 0.0             # decayed linearly over 50M env steps
+  anneal_frames: 50000000
   max_grad_norm: 0.5
 collector:
-  frames_per_batch: 2048    # 64 steps of each of the 32 ants per update
+  frames_per_batch: 8192    # 64 steps of each of the 128 ants per update
   max_episodes: null
+curriculum:
+  r_good: 0.6               # the single-segment paths' training success levels off near 0.6
 eval:
   mode: mean                # the clipped mean torques and the likelier STOP choice
   every: 50
-  episodes_per_task: 16
-  n_envs: 32
+  episodes_per_task: 4
+  n_envs: 64
+checkpoint:
+  every: 10                 # an update takes about 6 s on one core
 
 recipe: cliff

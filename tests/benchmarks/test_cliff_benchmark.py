@@ -67,7 +67,8 @@ def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_p
         )
         ckpt = tmp_path / "a" / "path0" / "checkpoint.pt"
         # --minutes 0 on a resumed run: no more training, the checkpoint's counters reported
-        again = main(["--minutes", "0", "--out", str(tmp_path / "b"), *small,
+        again = main(["--minutes", "0", "--out", str(tmp_path / "b"),
+                      "--figure", str(tmp_path / "fig" / "cliff.png"), *small,
                       f"checkpoint.resume={ckpt}"])  # fmt: skip
         out = capsys.readouterr().out
         # a warm start on other paths: its env steps and minutes count in the totals
@@ -94,3 +95,41 @@ def test_cliff_benchmark_runs_end_to_end_and_reports_both_evaluation_modes(tmp_p
     assert out.strip().splitlines()[-1].startswith("cliff multitask [modular]: mean completion ")
     assert (tmp_path / "a" / "path0" / "learning_curve_steps.png").stat().st_size > 0
     assert (tmp_path / "b" / "path0" / "result.json").is_file()
+    for name in ("a/path0/completion_by_segments", "fig/cliff"):
+        assert all((tmp_path / f"{name}.{ext}").stat().st_size > 0 for ext in ("png", "svg"))
+
+
+def test_the_segments_figure_draws_each_group_and_the_final_as_a_star(tmp_path):
+    from pathlib import Path
+
+    import matplotlib
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from cliff_multitask import plot_by_segments
+
+    segments = {"path 0": 1, "path 1": 1, "path 4": 2}
+    history = [{"update": 1, "frames": 10, "episodes": 2, "l_max": 1,
+                "per_task": {"path 0": 0.5, "path 1": 0.0, "path 4": 0.0}},
+               {"frames": 20, "episodes": 4,
+                "per_task": {"path 0": 1.0, "path 1": 0.5, "path 4": 0.25}}]  # fmt: skip
+    seen = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def spy(fig, out, **kw):
+        ax = fig.axes[0]
+        seen["lines"] = {ln.get_label(): (list(ln.get_xdata()), list(ln.get_ydata()))
+                         for ln in ax.get_lines()}  # fmt: skip
+        real(fig, out, **kw)
+
+    matplotlib.figure.Figure.savefig = spy
+    try:
+        written = plot_by_segments(history, segments, tmp_path / "f.png", "t")
+    finally:
+        matplotlib.figure.Figure.savefig = real
+    assert [p.suffix for p in written] == [".png", ".svg"]
+    lines = seen["lines"]
+    assert lines["all paths (3)"] == ([10], [pytest.approx(0.5 / 3)])
+    assert lines["1-segment paths (2)"] == ([10], [0.25])
+    stars = [v for k, v in lines.items() if k.startswith("_") and v[0] == [20]]
+    assert [0.25] in [v[1] for v in stars] and [pytest.approx(1.75 / 3)] in [v[1] for v in stars]
+    assert plot_by_segments([], segments, tmp_path / "none.png", "t") == []

@@ -49,6 +49,14 @@ def test_trainer_two_updates_on_cliff(tmp_path):
         assert set(row["per_task"]) == {"path 0", "path 4"} and 0 <= row["completion"] <= 1
         resumed = Trainer(cliff_cfg(checkpoint={"resume": str(tmp_path / "checkpoint.pt")}))
         assert resumed.updates == 2 and torch.equal(resumed.policy.norm.mean, t.policy.norm.mean)
+        # a sweep's resume (auto) may change the physics threads and the saving period ...
+        auto = Trainer(cliff_cfg(env={"n_threads": 2}, checkpoint={"every": 5, "resume": "auto"}),
+                       run_dir=tmp_path)  # fmt: skip
+        assert auto.updates == 2
+        # ... but not what the ant learns from
+        with pytest.raises(CheckpointError, match=r"env.start_yaw: 0.0 -> 1.0"):
+            Trainer(cliff_cfg(env={"start_yaw": 1.0}, checkpoint={"resume": "auto"}),
+                    run_dir=tmp_path)  # fmt: skip
     finally:
         torch.set_num_threads(threads)
 
