@@ -83,7 +83,8 @@ def outcomes(env, actor, episodes: int, mode: str = "sample") -> dict[str, dict]
             pending = torch.ones(env.batch_size[0], dtype=torch.bool)
             while pending.any():
                 forced = env.subtask_steps >= env.max_subtask_steps  # before this step
-                data = env.step(actor(td))
+                # the ants that have finished stand (TorchRL's partial steps)
+                data = env.step(actor(td).set("_step", pending.clone()))
                 nxt = data["next"]
                 done = nxt["done"].reshape(-1) & pending
                 if done.any():

@@ -75,6 +75,7 @@ class ContinuousSketchEnv(SketchEnv):
     """
 
     _state_names = ("task", "sketch_step", "subtask_steps", "steps", "success")
+    supports_partial_steps = True  # honours TorchRL's "_step" mask (see _live_rows)
 
     def __init__(
         self,
@@ -153,11 +154,15 @@ class ContinuousSketchEnv(SketchEnv):
         world = self.world
         action = world.validate_action(tensordict.get("action"))
         chosen = self._stop_input(tensordict)
-        self._take_carried(tensordict)
+        live = self._live_rows(tensordict)
+        self._take_carried(tensordict, live)
         stop = chosen | (self.subtask_steps >= self.max_subtask_steps)
-        world.advance(action, ~stop)
-        self.steps += 1
-        self.subtask_steps = torch.where(stop, 0, self.subtask_steps + 1)
+        if live is not None:
+            stop &= live
+        world.advance(action, ~stop if live is None else ~stop & live)
+        self.steps += 1 if live is None else live
+        stepped = self.subtask_steps + (1 if live is None else live)
+        self.subtask_steps = torch.where(stop, 0, stepped)
         self.sketch_step += stop
         ended = self.sketch_step >= self.sketch_len[self.task]
         goal = world.goal()
@@ -171,7 +176,27 @@ class ContinuousSketchEnv(SketchEnv):
         if self.quit_penalty:
             quits = chosen & ended & ~pay & ~failed
             reward = reward - self.quit_penalty * quits.to(reward.dtype)
-        self.success = pay.clone()
         truncated = (self.steps >= self.max_steps) & ~terminated
+        if live is None:
+            self.success = pay.clone()
+        else:  # the rows left out report nothing new: no reward, not done
+            self.success = torch.where(live, pay, self.success)
+            reward = torch.where(live, reward, 0.0)
+            terminated, truncated = terminated & live, truncated & live
         obs = self._observe()
         return step_output(obs, reward, terminated, truncated, self.batch_size, self.device)
+
+    def _live_rows(self, tensordict: TensorDictBase) -> torch.Tensor | None:
+        """TorchRL's partial steps: the rows that ``tensordict``'s ``"_step"`` mask steps
+        (None: every row). A row left out keeps its world state, its counters and its carried
+        state, and reports no reward and no done, so an evaluation can leave the ants that
+        have finished their episode standing instead of paying for their physics."""
+        live = tensordict.get("_step", None)
+        if live is None:
+            return None
+        if live.numel() != self.num_envs or live.dtype != torch.bool:
+            raise ValueError(
+                f"_step of shape {tuple(live.shape)} and dtype {live.dtype}: expected one bool "
+                f"per env, shape ({self.num_envs},)"
+            )
+        return live.reshape(self.num_envs).to(self.device)

@@ -225,6 +225,9 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
         }
 
     _state_names = ("task", "sketch_step", "subtask_steps", "steps")
+    # whether _step honours TorchRL's "_step" mask (rows left out keep their state); the
+    # discrete worlds are cheap enough to step every row
+    supports_partial_steps = False
 
     def runtime_state(self) -> dict[str, torch.Tensor]:
         """The world's runtime state plus the sketch pointers (see ``TaskWorld.runtime_state``)."""
@@ -267,8 +270,9 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
                 v[rows] = self.carry[k]
         return self._reset_output(rows)
 
-    def _take_carried(self, tensordict: TensorDictBase) -> None:
-        """The carried state the actor wrote (unchanged where it wrote none)."""
+    def _take_carried(self, tensordict: TensorDictBase, live: torch.Tensor | None = None) -> None:
+        """The carried state the actor wrote (unchanged where it wrote none, or outside
+        ``live``)."""
         for k, cur in self.carried.items():
             new = tensordict.get(k, None)
             if new is not None:
@@ -277,7 +281,8 @@ class SketchEnv(TaskDistribution, RowResetMixin, EnvBase):
                         f"carried {k!r} of shape {tuple(new.shape)}: expected one value per "
                         f"env, shape ({self.num_envs},)"
                     )
-                cur.copy_(new.reshape(self.num_envs))
+                new = new.reshape(self.num_envs)
+                cur.copy_(new if live is None else torch.where(live, new.to(cur.device), cur))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = check_discrete_action(

@@ -67,7 +67,9 @@ def evaluate(
     Runs in rounds: every row starts one episode (tasks drawn uniformly among the tasks still
     short of ``episodes_per_task``) and the round ends when every row has finished it. Only
     that first episode of each row counts, so quick episodes (often the successes) are not
-    over-represented, as they would be if episodes were counted as they finish.
+    over-represented, as they would be if episodes were counted as they finish. Where the env
+    ``supports_partial_steps`` (the cliff world's layer), the rows that have finished are left
+    out of the round's further steps (TorchRL's ``"_step"`` mask), so their physics is not paid.
 
     ``progress`` is called with the number of episodes counted whenever some finish;
     evaluation stops early at ``deadline`` (a ``time.monotonic()`` time) or after
@@ -79,6 +81,7 @@ def evaluate(
     count = torch.zeros(n_tasks)
     short = torch.ones(n_tasks)
     steps = 0
+    partial = getattr(env, "supports_partial_steps", False)
 
     def more() -> bool:
         return steps < max_steps and (deadline is None or time.monotonic() < deadline)
@@ -90,6 +93,8 @@ def evaluate(
             pending = torch.ones(env.batch_size[0], dtype=torch.bool, device=env.device)
             while pending.any() and more():
                 td = actor(td)
+                if partial:
+                    td.set("_step", pending.clone())
                 data, td = env.step_and_maybe_reset(td)
                 steps += 1
                 done = data["next", "done"].reshape(-1) & pending
