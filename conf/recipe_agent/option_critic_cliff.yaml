@@ -4,3 +4,4 @@
 agent:
   hidden: [64, 64]          # intra-option policy MLP (tanh) and option-value MLP width
   min_std: 0.2              # floor under the torque noise
+  clip: true                # PPOC: the recipe's 10 epochs per batch, clipped as PPO's

@@ -81,6 +81,37 @@ def test_intra_option_gradient_equals_its_hand_computed_value():
     assert policy.termination.b2.grad is None
 
 
+def test_ppoc_clips_the_intra_option_ratio_and_starts_as_the_plain_gradient():
+    with pytest.raises(ValueError, match=r"agent.clip=true .* loss.clip_epsilon, which is None"):
+        Trainer(cfg(agent={"name": "option_critic", "clip": True}))
+    t = Trainer(cfg(agent={"name": "option_critic", "clip": True}, loss={"clip_epsilon": 0.2}))
+    plain = Trainer(cfg())
+    assert "action_log_prob" in t.loss.minibatch_keys
+    assert "action_log_prob" not in plain.loss.minibatch_keys
+    batch = _batch(t).reshape(-1)
+    policy = t.policy
+    with torch.no_grad():
+        now = policy.dist(policy.features(batch), batch["option"]).log_prob(batch["action"])
+    # at the policy that collected the batch (ratio 1) the gradient is the plain one
+    plain.policy.load_state_dict(policy.state_dict())
+    plain.critic.load_state_dict(t.critic.state_dict())
+    grads = []
+    for trainer in (t, plain):
+        trainer.optim.zero_grad()
+        trainer.loss(batch.clone())["loss_actor"].backward()
+        grads.append(trainer.policy.intra.b2.grad.clone())
+    torch.testing.assert_close(grads[0], grads[1])
+    # away from it: PPO's clipped surrogate, by hand
+    shift = torch.linspace(-0.6, 0.6, batch.numel())
+    batch["action_log_prob"] = now - shift
+    valid = ~batch["force_stop"]
+    ratio, adv = shift.exp(), batch["advantage"]
+    surrogate = torch.minimum(ratio * adv, ratio.clamp(0.8, 1.2) * adv)
+    want = -(surrogate * valid).sum() / valid.sum()
+    torch.testing.assert_close(t.loss(batch)["loss_actor"], want)
+    assert (ratio > 1.2).any() and (ratio < 0.8).any()  # the clip is reached both ways
+
+
 def test_returns_bootstrap_from_the_value_on_arrival():
     t = Trainer(cfg())
     batch = _batch(t)

@@ -99,5 +99,16 @@ def build_option_critic(cfg, env) -> Agent:
         actor, values, gamma=c.gamma, termination_reg=a.termination_reg,
         entropy_coef=c.entropy_coef, critic_coef=c.critic_coef,
         normalize_advantage=c.normalize_advantage,
+        clip_epsilon=_clip_of(cfg) if a.clip else None,
     )  # fmt: skip
     return Agent(policy=policy, actor=actor, critic=values, loss=loss)
+
+
+def _clip_of(cfg) -> float:
+    """``loss.clip_epsilon`` for ``agent.clip=true`` (named if it is unset)."""
+    if cfg.loss.clip_epsilon is None:
+        raise ValueError(
+            "agent.clip=true clips the intra-option ratio at loss.clip_epsilon, which is None: "
+            "set loss.clip_epsilon (e.g. 0.2, as loss=ppo)"
+        )
+    return float(cfg.loss.clip_epsilon)

@@ -78,6 +78,11 @@ class OptionCriticLoss(LossModule):
         termination_reg: ``xi``, added to the termination advantage (0.01 in Bacon et al.).
         entropy_coef, critic_coef: weights of the entropy bonus and of the critic term.
         normalize_advantage: standardize the advantages of the rows trained on.
+        clip_epsilon: None (default) for the plain intra-option policy gradient; else PPO's
+            clipped ratio to the log-probability at collection (``action_log_prob``), as in
+            PPOC (Klissarov et al. 2017, option-critic for continuous control), so that several
+            epochs over one batch stay near the policy that collected it. The termination
+            and critic terms are unchanged.
 
     Returns (forward): ``loss_actor``, ``loss_critic``, ``loss_entropy``,
     ``loss_termination`` and diagnostics (``entropy``, ``termination``, ``n_trained``).
@@ -111,17 +116,23 @@ class OptionCriticLoss(LossModule):
         entropy_coef: float = 0.001,
         critic_coef: float = 1.0,
         normalize_advantage: bool = False,
+        clip_epsilon: float | None = None,
     ) -> None:
         super().__init__()
+        if clip_epsilon is not None and not 0 < float(clip_epsilon) < 1:
+            raise ValueError(f"clip_epsilon={clip_epsilon!r}: expected None or a number in (0, 1)")
         self.actor_network, self.critic_network = actor_network, critic_network
         self.gamma, self.termination_reg = float(gamma), float(termination_reg)
         self.entropy_coef, self.critic_coef = float(entropy_coef), float(critic_coef)
         self.normalize_advantage = bool(normalize_advantage)
+        self.clip_epsilon = None if clip_epsilon is None else float(clip_epsilon)
 
     @property
     def minibatch_keys(self) -> list[NestedKey]:
         """Entries beyond the modules' inputs that each minibatch needs."""
         keys = [self.tensor_keys.option, self.tensor_keys.option_prev]
+        if self.clip_epsilon is not None:
+            keys.append(self.tensor_keys.sample_log_prob)
         return keys + ([self.tensor_keys.stop] if self.actor_network.policy.continuous else [])
 
     def make_value_estimator(self, value_type=None, **hyperparams) -> None:
@@ -152,7 +163,14 @@ class OptionCriticLoss(LossModule):
             log_prob = dist.log_prob(action.reshape(-1))
         entropy = dist.entropy()
         w = valid.float()
-        loss_actor = -(log_prob * adv.detach() * w).sum() / n
+        if self.clip_epsilon is None:
+            loss_actor = -(log_prob * adv.detach() * w).sum() / n
+        else:  # PPOC: PPO's clipped surrogate on the intra-option policy
+            old = td.get(keys.sample_log_prob).reshape(-1)
+            ratio = (log_prob - old).exp()
+            e, a = self.clip_epsilon, adv.detach()
+            surrogate = torch.minimum(ratio * a, ratio.clamp(1 - e, 1 + e) * a)
+            loss_actor = -(surrogate * w).sum() / n
         loss_critic = self.critic_coef * ((target - q_taken).pow(2) * w).sum() / n
         loss_entropy = -self.entropy_coef * (entropy * w).sum() / n
         prev = td.get(keys.option_prev).reshape(-1, 1).long()

@@ -210,6 +210,7 @@ class OptionCriticAgentConfig:
     log_std_init: float = -0.5  # continuous options
     min_std: float = 0.0  # continuous options
     obs_norm: bool = True  # continuous options: standardize observations
+    clip: bool = False  # PPOC: the intra-option ratio clipped at loss.clip_epsilon
     source: str | None = None  # adaptation: checkpoint.pt of an option-critic run whose options ...
     train_options: bool = False  # ... stay frozen (only the policy over options learns) unless true
 
