@@ -51,7 +51,9 @@ def plot_curves(exp, recipe, budget, curves, table, path: Path) -> list[Path]:
     automaton's best evaluation of each seed starred (the paper plots its best iteration)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(10, 4.5))
-    for i, (arm, spec) in enumerate(exp.arms.items()):
+    for i, (arm, spec) in enumerate(exp.arms.items()):  # an arm keeps its colour ...
+        if arm not in table:  # ... when another has not finished (experiments.py --arms)
+            continue
         c, color = curves[curves.arm == arm], f"C{i}"
         n = len(table[arm])
         ax.plot(c[exp.x], c["mean"], "-", marker="o" if len(c) == 1 else None, color=color,

@@ -25,9 +25,11 @@ def trim(result: dict, exp: Experiment, arm: str, seed: int, run_dir: Path) -> d
             "curve": [{k: r[k] for k in CURVE_KEYS if k in r} for r in result["curve"]]}  # fmt: skip
 
 
-def collect(exp: Experiment, seeds, runs: Path, results: Path) -> dict[str, list[dict]]:
+def collect(exp: Experiment, seeds, runs: Path, results: Path,
+            partial: bool = False) -> dict[str, list[dict]]:  # fmt: skip
     """Per arm, its runs' result files: copied (trimmed) from the runs folder, or the copy
-    already in the results folder."""
+    already in the results folder. A run without either is an error, or with ``partial``
+    (some arms run elsewhere) left out and named."""
     table, missing = {}, []
     for arm in exp.arms:
         for seed in seeds:
@@ -42,7 +44,9 @@ def collect(exp: Experiment, seeds, runs: Path, results: Path) -> dict[str, list
                 missing.append(f"{arm}_seed{seed}")
                 continue
             table.setdefault(arm, []).append(row)
-    if missing:
+    if missing and partial and table:
+        print(f"{exp.name}: not finished yet, left out of the aggregate: {', '.join(missing)}")
+    elif missing:
         raise ExperimentError(
             f"{exp.name}: no result for {missing} in {str(runs)!r} or {str(results)!r}: run the "
             "experiment (without --aggregate-only), or give the --seeds that ran"
@@ -168,8 +172,9 @@ def task_table(table: dict[str, list[dict]], reps: int):
 
 
 # ---------------------------------------------------------------------------- aggregation
-def aggregate(exp, recipe, budget, seeds, runs: Path, results: Path, figures: Path) -> str:
-    table = collect(exp, seeds, runs, results)
+def aggregate(exp, recipe, budget, seeds, runs: Path, results: Path, figures: Path,
+              partial: bool = False) -> str:  # fmt: skip
+    table = collect(exp, seeds, runs, results, partial)
     reps = REPS[budget]
     curves = curve_table(exp, table, reps)
     final = final_table(exp, table, reps)

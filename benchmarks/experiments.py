@@ -10,8 +10,9 @@ this process, so ``all`` starts the joblib launcher's worker processes once for 
 Usage:
     python benchmarks/experiments.py <fig3a|fig3b|fig3c|fig4a|fig4b|fig4c|table1|all>
         [--recipe fast|faithful] [--budget full|smoke] [--seeds 0,1,2] [--jobs N]
-        [--launcher joblib|slurm|basic] [--aggregate-only] [--results DIR] [--runs DIR]
-        [--figures DIR] [--root DIR] [overrides ...]
+        [--launcher joblib|slurm|basic] [--arms a,b] [--adopt ARM:SEED=CHECKPOINT]
+        [--aggregate-only] [--results DIR] [--runs DIR] [--figures DIR] [--root DIR]
+        [overrides ...]
 
 Full budgets write ``results/<experiment>_<recipe>/`` (``manifest.json``, one JSON per run,
 ``curves.csv``, ``final.csv``), ``benchmarks/figures/<artefact>_<recipe>.png`` and ``.svg`` and
@@ -19,6 +20,10 @@ the runs under ``outputs/experiments/``; ``--budget smoke`` writes the same unde
 ``outputs/smoke/`` (``--root`` moves all three). A results or runs folder holds one experiment:
 another experiment, recipe, budget or config there is refused before anything is written.
 The last line reads ``<experiment> (<recipe>, <budget>): <arm> <mean> [<low>, <high>], ...``.
+``--arms`` runs some of the experiment's arms only (on several machines, say); the aggregate
+takes every run finished so far. ``--adopt modular:0=run/checkpoint.pt`` makes a run trained
+outside the sweep (``cliff_multitask.py``, say) that job's run: its config must be the job's
+(checked before it is copied in); the sweep then resumes it and counts its calls.
 
 The experiment definitions are in ``experiment_specs.py``, the result files, tables and
 aggregation in ``experiment_results.py`` and the figures in ``experiment_figures.py``; their
@@ -31,6 +36,7 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -184,6 +190,57 @@ def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: 
                 raise ExperimentError(f"{exp.name}: {err}") from None
 
 
+def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
+          given: list[tuple[str, int, Path]]) -> None:  # fmt: skip
+    """Copies each given checkpoint into its job's run folder (``<arm>_seed<N>/``) after
+    checking that the job would resume it: an arm and seed of the sweep, no run there yet,
+    the same config."""
+    import shutil
+
+    for arm, seed, path in given:
+        job = runs / f"{arm}_seed{seed}"
+        if arm not in exp.arms or seed not in seeds:
+            raise ExperimentError(
+                f"--adopt {arm}:{seed}: {exp.name} runs the arms {', '.join(exp.arms)} with "
+                f"the seeds {seeds}"
+            )
+        if not path.is_file():
+            raise ExperimentError(f"--adopt {arm}:{seed}={path}: no such checkpoint")
+        if (job / "checkpoint.pt").exists():
+            raise ExperimentError(
+                f"--adopt {arm}:{seed}: {str(job)!r} already holds a run; nothing is replaced"
+            )
+    made = [d for d in (runs, *runs.parents) if not d.exists()]  # removed again if left empty
+    staging = runs / ".adopt"
+    try:
+        for arm, seed, path in given:  # every config checked before any run is placed
+            (staging / f"{arm}_seed{seed}").mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, staging / f"{arm}_seed{seed}" / "checkpoint.pt")
+            check_runs(replace(exp, arms={arm: exp.arms[arm]}), recipe, [seed], overrides, staging)
+        for arm, seed, path in given:
+            (runs / f"{arm}_seed{seed}").mkdir(parents=True, exist_ok=True)
+            (staging / f"{arm}_seed{seed}" / "checkpoint.pt").replace(
+                runs / f"{arm}_seed{seed}" / "checkpoint.pt"
+            )
+            print(f"{exp.name}: the run of {path} is {arm} seed {seed}")
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+        for d in made:
+            if d.exists() and not any(d.iterdir()):
+                d.rmdir()
+
+
+def _adoption(text: str) -> tuple[str, int, Path]:
+    try:
+        job, path = text.split("=", 1)
+        arm, seed = job.split(":")
+        return arm.strip(), int(seed), Path(path)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected ARM:SEED=CHECKPOINT, e.g. modular:0=outputs/run/checkpoint.pt"
+        ) from None
+
+
 # ---------------------------------------------------------------------------- running
 def launcher_overrides(launcher: str, jobs: int | None) -> list[str]:
     if launcher == "joblib":
@@ -276,6 +333,13 @@ def folders(args, exp: Experiment, recipe: str) -> tuple[Path, Path, Path]:
 def run(args, exp: Experiment) -> str:
     recipe, budget = args.recipe, args.budget
     hydra_recipe(exp, recipe)
+    unknown = [a for a in args.arms or () if a not in exp.arms]
+    if unknown or (args.arms and exp.name == "table1"):
+        raise ExperimentError(
+            f"--arms {','.join(args.arms)}: {exp.name} has no arms to choose" if not exp.arms
+            else f"--arms {','.join(args.arms)}: {exp.name} has no arm {unknown}; its arms: "
+            f"{', '.join(exp.arms)}"
+        )  # fmt: skip
     results, runs, figures = folders(args, exp, recipe)
     overrides = list(args.overrides)
     check_overrides(exp, overrides)
@@ -291,17 +355,22 @@ def run(args, exp: Experiment) -> str:
         seeds = args.seeds or json.loads((results / "manifest.json").read_text())["seeds"]
     else:
         seeds = manifest["seeds"]
+        chosen = replace(exp, arms={k: exp.arms[k] for k in args.arms or exp.arms})
         if exp.name != "table1":
-            check_runs(exp, recipe, seeds, all_overrides, runs)
+            check_runs(chosen, recipe, seeds, all_overrides, runs)
+        if args.adopt:
+            if exp.name == "table1":
+                raise ExperimentError("--adopt: table1's runs are generalization.py's, not jobs")
+            adopt(exp, recipe, seeds, all_overrides, runs, args.adopt)
         for folder in (results, runs):
             write_manifest(folder, manifest)
         if exp.name == "table1":
             run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs)
         else:
-            launch(exp, recipe, seeds, all_overrides, runs, args.launcher, args.jobs)
+            launch(chosen, recipe, seeds, all_overrides, runs, args.launcher, args.jobs)
     if exp.name == "table1":
         return aggregate_table1(recipe, budget, seeds, results, figures)
-    return aggregate(exp, recipe, budget, seeds, runs, results, figures)
+    return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=bool(args.arms))
 
 
 def _seeds(text: str) -> list[int]:
@@ -323,6 +392,10 @@ def main(argv: list[str] | None = None) -> list[str]:
     p.add_argument("--seeds", type=_seeds, default=None, help="e.g. 0,1,2 (default: the budget's)")
     p.add_argument("--jobs", type=int, default=None, help="jobs at once (default: the cores)")
     p.add_argument("--launcher", default="joblib", choices=("joblib", "slurm", "basic"))
+    p.add_argument("--arms", type=lambda t: [a.strip() for a in t.split(",") if a.strip()],
+                   default=None, help="run only these arms, e.g. joint,option_critic")  # fmt: skip
+    p.add_argument("--adopt", type=_adoption, action="append", default=[],
+                   help="ARM:SEED=CHECKPOINT: a run trained outside the sweep, same config")  # fmt: skip
     p.add_argument("--aggregate-only", action="store_true", help="only the tables and figures")
     p.add_argument("--results", default=None, help="this experiment's results folder")
     p.add_argument("--runs", default=None, help="this experiment's sweep folder")
@@ -332,6 +405,8 @@ def main(argv: list[str] | None = None) -> list[str]:
     args = p.parse_intermixed_args(argv)  # overrides may follow the options
     if args.experiment == "all" and (args.results or args.runs):
         p.error("--results and --runs name one experiment's folders; with all, use --root")
+    if args.experiment == "all" and args.arms:
+        p.error("--arms names one experiment's arms: give the experiment")
     if args.jobs is not None and args.jobs < 1:
         p.error(f"--jobs {args.jobs}: expected at least 1")
     from torchrl_sketch.perf import tune_malloc

@@ -166,6 +166,54 @@ def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     assert min(run["final"]["eval_episodes"].values()) >= 3 and run["final"]["complete"]
 
 
+def test_arms_runs_the_named_arms_only_and_aggregates_every_finished_run(smoke, tmp_path):
+    root = copy_of(smoke, tmp_path, "fig3b")
+    results, runs = root / "results" / "fig3b_fast", root / "runs" / "fig3b_fast"
+    shutil.rmtree(runs / "joint_seed0")
+    (results / "joint_seed0.json").unlink()
+    # the other runs' folders (Hydra rewrites the sweep's multirun.yaml)
+    others = {k: v for k, v in digest(runs).items()
+              if not k.startswith("joint_seed0") and k != "multirun.yaml"}  # fmt: skip
+    line = main(["fig3b", *SMOKE, "--root", str(root), "--arms", "joint"])[-1]
+    assert (results / "joint_seed0.json").is_file() and (runs / "joint_seed0").is_dir()
+    assert {k: v for k, v in digest(runs).items() if k in others} == others  # the rest untouched
+    assert all(arm in line for arm in ("modular", "joint", "q_automaton"))
+
+
+def test_a_run_made_outside_the_sweep_joins_it(tmp_path):
+    """cliff_multitask.py with the sweep's overrides trains the same config as fig3c's job:
+    ``--adopt`` checks it, puts it in the job's folder, and the sweep resumes and counts it."""
+    from cliff_multitask import main as cliff_main
+    from experiment_specs import budget_overrides
+
+    paths = [o for o in budget_overrides(EXPERIMENTS["fig3c"], "fast", "smoke")
+             if o.startswith("env.tasks=")]  # fmt: skip
+    overrides = [o for o in budget_overrides(EXPERIMENTS["fig3c"], "fast", "smoke")
+                 if o not in paths]  # fmt: skip
+    threads = torch.get_num_threads()
+    try:
+        alone = cliff_main(["--tasks", "path 0,path 1,path 2,path 3", "--eval-episodes", "1",
+                            "--eval-envs", "4", "--out", str(tmp_path / "alone"), *overrides,
+                            "checkpoint.every=1"])  # fmt: skip
+        ckpt = tmp_path / "alone" / "path0_path1_path2_path3" / "checkpoint.pt"
+        root = tmp_path / "root"
+        sweep = ["fig3c", *SMOKE, "--root", str(root), "--seeds", "0"]
+        # the modular run is no joint run: refused, nothing written
+        with pytest.raises(SystemExit, match=r"another config \(agent.name: 'modular' -> 'joint'"):
+            main([*sweep, "--arms", "joint", "--adopt", f"joint:0={ckpt}"])
+        assert not root.exists()
+        with pytest.raises(SystemExit, match=r"fig3c runs the arms .* with the seeds \[0\]"):
+            main([*sweep, "--adopt", f"modular:1={ckpt}"])
+        main([*sweep, "--arms", "modular", "--adopt", f"modular:0={ckpt}"])
+        with pytest.raises(SystemExit, match="already holds a run; nothing is replaced"):
+            main([*sweep, "--arms", "modular", "--adopt", f"modular:0={ckpt}"])
+    finally:
+        torch.set_num_threads(threads)
+    run = read(root / "results" / "fig3c_fast" / "modular_seed0.json")
+    assert (run["frames"], run["calls"]) == (alone["frames"], 2)
+    assert not (root / "runs" / "fig3c_fast" / ".adopt").exists()
+
+
 def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):
     root, _ = smoke
     other = root / "results" / "fig3a_fast"
@@ -189,6 +237,11 @@ def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):
         (["fig4a", "agent.critic=state"], "agent.critic is set by fig4a itself"),
         (["fig4c", "seed=3"], "seed is set by fig4c itself"),
         (["fig4c", "--aggregate-only"], "has no manifest.json"),
+        (
+            ["fig3c", "--arms", "joint,q_automaton"],
+            r"fig3c has no arm \['q_automaton'\]; its arms: modular, independent, joint",
+        ),
+        (["table1", "--arms", "joint"], "table1 has no arms to choose"),
     ],
 )
 def test_bad_input_fails_before_writing(tmp_path, argv, message):
