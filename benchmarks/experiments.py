@@ -95,7 +95,14 @@ def manifest_of(exp: Experiment, recipe: str, budget: str, seeds: list[int], ove
 def _as_dict(overrides: list[str]) -> dict[str, str]:
     from torchrl_sketch.trainer.checkpoint import RESUMABLE_CHANGES
 
-    pairs = dict(o.split("=", 1) for o in overrides)
+    pairs, i = {}, 0
+    while i < len(overrides):  # Hydra's key=value, or (Table 1's) an option and its value
+        o = overrides[i]
+        if o.startswith("--") and "=" not in o:
+            pairs[o], i = (overrides[i + 1] if i + 1 < len(overrides) else ""), i + 2
+        else:
+            key, _, value = o.partition("=")
+            pairs[key], i = value, i + 1
     return {k: v for k, v in pairs.items()
             if not any(k == r or k.startswith(r + ".") for r in RESUMABLE_CHANGES)}  # fmt: skip
 

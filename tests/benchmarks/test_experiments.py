@@ -135,6 +135,16 @@ def test_table1_has_every_agent_and_the_papers_values(smoke):
     assert lines[-1].startswith("table1 (fast, smoke): modular multitask ")
 
 
+def test_a_rerun_of_table1_aggregates_its_result_files_again(smoke, tmp_path):
+    root = copy_of(smoke, tmp_path, "table1")
+    (root / "figures").mkdir()
+    line = main(["table1", *SMOKE, "--root", str(root)])[-1]
+    assert line.startswith("table1 (fast, smoke): modular multitask ")
+    assert (root / "figures" / "table1_fast.md").is_file()
+    with pytest.raises(SystemExit, match=r"another config \(env.n_envs: '16' -> '8'\)"):
+        main(["table1", *SMOKE, "--root", str(root), "env.n_envs=8"])
+
+
 def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     root = copy_of(smoke, tmp_path, "fig4c")
     results, runs = root / "results" / "fig4c_fast", root / "runs" / "fig4c_fast"
