@@ -112,6 +112,18 @@ def test_ppoc_clips_the_intra_option_ratio_and_starts_as_the_plain_gradient():
     assert (ratio > 1.2).any() and (ratio < 0.8).any()  # the clip is reached both ways
 
 
+def test_the_cliff_recipe_turns_ppoc_on_and_the_others_leave_it_off():
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_sketch.train import CONF
+
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cliff, fast = (compose("config", overrides=["agent=option_critic", f"recipe={r}",
+                                                    "logger=none"]) for r in ("cliff", "fast"))  # fmt: skip
+    assert cliff.agent.clip and cliff.loss.clip_epsilon == 0.2 and cliff.loss.epochs == 10
+    assert not fast.agent.clip
+
+
 def test_returns_bootstrap_from_the_value_on_arrival():
     t = Trainer(cfg())
     batch = _batch(t)
