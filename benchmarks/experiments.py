@@ -173,6 +173,14 @@ def job_overrides(exp: Experiment, recipe: str, arms_dir: Path, overrides: list[
 def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path) -> None:
     """Refuses a run folder whose checkpoint was trained with another config than the job
     that would resume it (Hydra would first rewrite the folder's ``.hydra`` files)."""
+    jobs = [(a, s, runs / f"{a}_seed{s}" / "checkpoint.pt") for a in exp.arms for s in seeds]
+    check_checkpoints(exp, recipe, overrides, [job for job in jobs if job[2].is_file()])
+
+
+def check_checkpoints(exp: Experiment, recipe: str, overrides: list[str],
+                      jobs: list[tuple[str, int, Path]]) -> None:  # fmt: skip
+    """Refuses any ``(arm, seed, checkpoint)`` whose checkpoint was trained with another
+    config than that job of the sweep."""
     import tempfile
 
     from hydra import compose, initialize_config_dir
@@ -181,18 +189,16 @@ def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: 
     from torchrl_sketch.trainer.checkpoint import CheckpointError, check_same_config
     from torchrl_sketch.trainer.config import make_config
 
-    todo = [(a, s) for a in exp.arms for s in seeds
-            if (runs / f"{a}_seed{s}" / "checkpoint.pt").is_file()]  # fmt: skip
-    if not todo:
+    if not jobs:
         return
     _fresh_hydra()
     with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(CONF, version_base="1.3"):
         arms_dir = write_arms(exp, Path(tmp))
-        for arm, seed in todo:
+        for arm, seed, path in jobs:
             cfg = compose("config", job_overrides(exp, recipe, arms_dir, overrides)
                           + [f"+arm={arm}", f"seed={seed}"])  # fmt: skip
             try:
-                check_same_config(runs / f"{arm}_seed{seed}" / "checkpoint.pt", make_config(cfg))
+                check_same_config(path, make_config(cfg))
             except CheckpointError as err:
                 raise ExperimentError(f"{exp.name}: {err}") from None
 
@@ -201,11 +207,10 @@ def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
           given: list[tuple[str, int, Path]]) -> None:  # fmt: skip
     """Copies each given checkpoint into its job's run folder (``<arm>_seed<N>/``) after
     checking that the job would resume it: an arm and seed of the sweep, no run there yet,
-    the same config."""
+    the same config (all of them checked before any is copied)."""
     import shutil
 
     for arm, seed, path in given:
-        job = runs / f"{arm}_seed{seed}"
         if arm not in exp.arms or seed not in seeds:
             raise ExperimentError(
                 f"--adopt {arm}:{seed}: {exp.name} runs the arms {', '.join(exp.arms)} with "
@@ -213,28 +218,17 @@ def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
             )
         if not path.is_file():
             raise ExperimentError(f"--adopt {arm}:{seed}={path}: no such checkpoint")
-        if (job / "checkpoint.pt").exists():
+        if (runs / f"{arm}_seed{seed}" / "checkpoint.pt").exists():
             raise ExperimentError(
-                f"--adopt {arm}:{seed}: {str(job)!r} already holds a run; nothing is replaced"
+                f"--adopt {arm}:{seed}: {str(runs / f'{arm}_seed{seed}')!r} already holds a "
+                "run; nothing is replaced"
             )
-    made = [d for d in (runs, *runs.parents) if not d.exists()]  # removed again if left empty
-    staging = runs / ".adopt"
-    try:
-        for arm, seed, path in given:  # every config checked before any run is placed
-            (staging / f"{arm}_seed{seed}").mkdir(parents=True, exist_ok=True)
-            shutil.copy2(path, staging / f"{arm}_seed{seed}" / "checkpoint.pt")
-            check_runs(replace(exp, arms={arm: exp.arms[arm]}), recipe, [seed], overrides, staging)
-        for arm, seed, path in given:
-            (runs / f"{arm}_seed{seed}").mkdir(parents=True, exist_ok=True)
-            (staging / f"{arm}_seed{seed}" / "checkpoint.pt").replace(
-                runs / f"{arm}_seed{seed}" / "checkpoint.pt"
-            )
-            print(f"{exp.name}: the run of {path} is {arm} seed {seed}")
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-        for d in made:
-            if d.exists() and not any(d.iterdir()):
-                d.rmdir()
+    check_checkpoints(exp, recipe, overrides, given)
+    for arm, seed, path in given:
+        job = runs / f"{arm}_seed{seed}"
+        job.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, job / "checkpoint.pt")
+        print(f"{exp.name}: the run of {path} is {arm} seed {seed}")
 
 
 def _adoption(text: str) -> tuple[str, int, Path]:
