@@ -48,6 +48,25 @@ def test_kernels_equal_embedding_bag_forward_and_backward(threads):
         assert torch.equal(embedding_sum(*wide, table, sym * d, bias, sym), out.detach())
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_row_is_the_same_alone_as_in_a_batch_of_mixed_symbols(threads):
+    # each row's sum is computed as it would be alone: batching, the split over threads and
+    # the bounds check inside the kernel change no bit
+    index, value, sym, table, bias, _ = _batch(n=1200)
+    d = table.shape[0] // bias.shape[0]
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        with torch.no_grad():
+            out = embedding_sum(index, value, table, sym * d, bias, sym)
+            alone = torch.cat([embedding_sum(index[r : r + 1], value[r : r + 1], table,
+                                             sym[r : r + 1] * d, bias, sym[r : r + 1])
+                               for r in range(index.shape[0])])  # fmt: skip
+    finally:
+        torch.set_num_threads(old)
+    assert torch.equal(out, alone)
+
+
 def test_without_offset_or_bias_and_the_fallback_agree(monkeypatch):
     index, value, _, table, _, grad = _batch(s=1)
     out = embedding_sum(index, value, table, None)

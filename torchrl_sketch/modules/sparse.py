@@ -76,32 +76,29 @@ if HAVE_NUMBA:
     # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
     # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower)
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
-    def _sum_rows(lo, hi, index, value, offset, table, bias, bias_index, out):
-        # out[r] = bias[bias_index[r]] + sum_w value[r, w] * table[offset[r] + index[r, w]]
-        h = table.shape[1]
+    def _sum_rows(lo, hi, index, value, offset, table, bias, bias_index, out, bad):
+        # out[r] = bias[bias_index[r]] + sum_w value[r, w] * table[offset[r] + index[r, w]];
+        # a row that would read outside table or bias is flagged in bad[r] and left unwritten
+        # (checked here, on entries already in cache: a separate pass cost 5-17% more)
+        h, rows, bias_rows = table.shape[1], table.shape[0], bias.shape[0]
         for r in range(lo, hi):
-            o = out[r, :]
-            o[:] = bias[bias_index[r], :]
+            b = bias_index[r]
             base = offset[r]
-            for k in range(_width(value, r)):  # a zero inside adds 0 (a branch here
+            m = _width(value, r)
+            ok = 0 <= b < bias_rows
+            for k in range(m):
+                j = base + index[r, k]
+                ok &= (j >= 0) & (j < rows)
+            if not ok:
+                bad[r] = 1
+                continue
+            o = out[r, :]
+            o[:] = bias[b, :]
+            for k in range(m):  # a zero inside adds 0 (a branch here
                 v = value[r, k]  # measured 2.5 times slower: the loop is not vectorized)
                 t = table[base + index[r, k], :]
                 for c in range(h):
                     o[c] += v * t[c]
-
-    @numba.njit(nogil=True, cache=True, boundscheck=False)
-    def _first_bad_row(index, value, offset, rows, bias_index, bias_rows):
-        # the first row that would read outside ``table`` or ``bias`` (-1: none); only the
-        # entries the kernels read (up to each row's last non-zero), in one pass
-        for r in range(index.shape[0]):
-            bad = bias_index[r] < 0 or bias_index[r] >= bias_rows
-            base = offset[r]
-            for k in range(_width(value, r)):
-                j = base + index[r, k]
-                bad |= (j < 0) | (j >= rows)
-            if bad:
-                return r
-        return -1
 
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
     def _scatter_rows(index, value, offset, grad, bias_index, out, out_bias):
@@ -126,10 +123,16 @@ class _EmbeddingSum(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, table, bias, index, value, offset, bias_index):
-        out = table.new_empty(index.shape[0], table.shape[1])
+        n = index.shape[0]
+        out = table.new_empty(n, table.shape[1])
         t, b = table.detach().contiguous(), bias.detach().contiguous()
-        run_split(_sum_rows, index.shape[0], _MIN_ROWS, index.numpy(), value.numpy(),
-                  offset.numpy(), t.numpy(), b.numpy(), bias_index.numpy(), out.numpy())  # fmt: skip
+        bad = torch.zeros(n, dtype=torch.uint8)
+        run_split(_sum_rows, n, _MIN_ROWS, index.numpy(), value.numpy(),
+                  offset.numpy(), t.numpy(), b.numpy(), bias_index.numpy(), out.numpy(),
+                  bad.numpy())  # fmt: skip
+        if bool(bad.any()):
+            _raise_bad_row(int(bad.nonzero()[0, 0]), index, value, offset, table.shape[0],
+                           bias_index, bias.shape[0])  # fmt: skip
         ctx.save_for_backward(index, value, offset, bias_index)
         ctx.rows, ctx.bias_rows = table.shape[0], bias.shape[0]
         return out
@@ -147,12 +150,8 @@ class _EmbeddingSum(torch.autograd.Function):
         return out, out_bias, None, None, None, None
 
 
-def _check_rows(index, value, offset, rows, bias_index, bias_rows) -> None:
-    """Raises where a row of ``table`` or ``bias`` outside them would be read."""
-    r = _first_bad_row(index.numpy(), value.numpy(), offset.numpy(), rows, bias_index.numpy(),
-                       bias_rows)  # fmt: skip
-    if r < 0:
-        return
+def _raise_bad_row(r, index, value, offset, rows, bias_index, bias_rows) -> None:
+    """Raises for row ``r``, which would read a row of ``table`` or ``bias`` outside them."""
     b = int(bias_index[r])
     if b < 0 or b >= bias_rows:
         raise ValueError(f"row {r}: bias_index {b} outside 0..{bias_rows - 1}")
@@ -198,7 +197,6 @@ def embedding_sum(
         )
         # off and bi are contiguous already (torch.zeros, or a reshape(-1))
         index, value = index.contiguous(), value.contiguous()
-        _check_rows(index, value, off, table.shape[0], bi, b.shape[0])  # the kernels do not
         return _EmbeddingSum.apply(table, b, index, value, off, bi)
     index = index.long()  # embedding_bag reads int32 or int64 only
     if offset is not None:
