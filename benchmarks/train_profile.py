@@ -92,7 +92,11 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
     t.wrap(trainer.actor, "forward", {"collect": "policy (collection)", "update": "loss actor",
                                       "eval": "evaluation policy"})  # fmt: skip
     t.wrap(trainer.curriculum, "update", "curriculum")
-    t.wrap(trainer.loss.value_estimator, "forward", "value estimation")  # where no shared values
+    estimator = trainer.loss.value_estimator  # where no shared values
+    if hasattr(estimator, "forward"):  # TorchRL's estimators, called through forward
+        t.wrap(estimator, "forward", "value estimation")
+    else:  # a plain callable (the option-critic's returns): the loss's attribute itself
+        t.wrap(trainer.loss, "value_estimator", "value estimation")
     t.wrap(trainer, "_estimate_with_shared_values", "value estimation")
     t.wrap(trainer.loss, "forward", "loss forward")
     t.wrap(trainer.optim, "step", "optimizer")

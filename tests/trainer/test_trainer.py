@@ -46,6 +46,30 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path):
     assert not torch.equal(params(part), params(full))
 
 
+def test_periodic_evaluation_leaves_training_as_it_is_and_may_change_on_resume(tmp_path):
+    # evaluations (sampled actions: they draw random numbers) at every update, at every other
+    # one, or never: the same parameters; so a resumed run may change eval.every
+    def cfg(every, **over):
+        return small_cfg(eval={"every": every, "episodes_per_task": 1, "n_envs": 8}, **over)
+
+    quiet = Trainer(cfg(0), run_dir=tmp_path / "quiet")
+    quiet.train()
+    busy = Trainer(cfg(1))
+    busy.train()
+    assert len(busy.history) == 4 and not quiet.history
+    assert torch.equal(params(busy), params(quiet))
+    Trainer(cfg(0, collector={"max_updates": 2}), run_dir=tmp_path / "run").train()
+    # resume=auto checks the config against the checkpoint's: eval.every may differ
+    resumed = Trainer(cfg(2, checkpoint={"resume": "auto"}), run_dir=tmp_path / "run")
+    assert resumed.updates == 2
+    resumed.train()
+    assert [r["update"] for r in resumed.history] == [4]
+    assert torch.equal(params(resumed), params(quiet))
+    with pytest.raises(CheckpointError, match=r"eval.episodes_per_task: 1 -> 2"):
+        Trainer(small_cfg(eval={"every": 2, "episodes_per_task": 2, "n_envs": 8},
+                          checkpoint={"resume": "auto"}), run_dir=tmp_path / "run")  # fmt: skip
+
+
 def test_checkpoint_mismatch_and_truncation(tmp_path):
     t = Trainer(small_cfg(collector={"max_updates": 1}), run_dir=tmp_path)
     t.train()
