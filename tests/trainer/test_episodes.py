@@ -7,7 +7,7 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import Unbounded
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from torchrl_sketch.envs import TaskWorld
 
 from torchrl_sketch import SketchEnv
@@ -65,9 +65,10 @@ def make(carry=None, seed=0):
 
 
 @torch.no_grad()
-def reference(env, policy, frames, max_steps, gamma=GAMMA):
+def reference(env, policy, frames, max_steps, gamma=GAMMA, reset_finished=True):
     """The authors' loop, row by row: transitions of each row's first episode, returns by a
-    reverse sum, forced STOPs dropped, the first ``frames`` kept."""
+    reverse sum, forced STOPs dropped, the first ``frames`` kept (``reset_finished``: the env
+    resets a finished row, else it steps on unreset)."""
     kept, ends, env_steps, B = [], [], 0, env.batch_size[0]
     stats = {"forced": 0, "early": 0, "cut": 0}
     while len(kept) < frames:
@@ -75,7 +76,11 @@ def reference(env, policy, frames, max_steps, gamma=GAMMA):
             td = env.reset()
             episodes, done = [[] for _ in range(B)], [False] * B
             for _ in range(max_steps):
-                out, td = env.step_and_maybe_reset(policy(td))
+                if reset_finished:
+                    out, td = env.step_and_maybe_reset(policy(td))
+                else:
+                    out = env.step(policy(td))
+                    td = step_mdp(out, keep_other=True)
                 env_steps += B
                 for b in range(B):
                     if not done[b]:
@@ -114,16 +119,20 @@ def test_discounted_returns_equal_a_reverse_python_sum():
         assert torch.allclose(out[b], torch.tensor(want), atol=1e-6)
 
 
+@pytest.mark.parametrize("reset_finished", [True, False])
 @pytest.mark.parametrize("carry", [None, {"option": -1}])
-def test_batches_are_the_first_episodes_with_their_returns_and_no_forced_stop(carry):
+def test_batches_are_the_first_episodes_with_their_returns_and_no_forced_stop(carry,
+                                                                              reset_finished):  # fmt: skip
     frames, max_steps = 47, 5
     env, actor = make(carry)
-    collector = EpisodeCollector(env, actor, frames, gamma=GAMMA, max_steps=max_steps)
+    collector = EpisodeCollector(env, actor, frames, gamma=GAMMA, max_steps=max_steps,
+                                 reset_finished=reset_finished)  # fmt: skip
     torch.manual_seed(4)  # a seed whose rounds collect more than `frames` (some discarded)
     batch = next(iter(collector))
     env, actor = make(carry)
     torch.manual_seed(4)
-    kept, ends, env_steps, stats = reference(env, actor, frames, max_steps)
+    kept, ends, env_steps, stats = reference(env, actor, frames, max_steps,
+                                             reset_finished=reset_finished)  # fmt: skip
     # the check says something: rows restarted inside a round, STOPs were forced, episodes cut
     assert stats["early"] and stats["forced"] and stats["cut"]
     assert sum(r > 0 for _, r, _, _ in ends) > 0
@@ -210,3 +219,53 @@ def test_bad_arguments_fail_with_the_value():
     with pytest.raises(ValueError, match="gamma=1.5"):
         EpisodeCollector(env, actor, 10, gamma=1.5)
     assert EpisodeCollector(env, actor, 10).max_steps == env.max_steps == 40
+
+
+def test_without_resets_the_first_round_is_the_same_and_only_later_draws_differ():
+    # the resets inside a round draw random numbers only for rows no longer recorded: the
+    # first round's episodes are those of the resetting collector; later rounds differ. (With
+    # the faithful recipe's sparse first layer each row's sums are its own; a dense routed
+    # layer multiplies each symbol's rows together, so other rows change its last bits.)
+    from torchrl_sketch.envs import CraftEnv
+
+    rounds = {}
+    for reset_finished in (True, False):
+        world = CraftEnv(batch_size=[16], seed=2, emit_index=True)
+        env = SketchEnv(world, max_steps=30, max_subtask_steps=4)
+        torch.manual_seed(0)
+        actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, hidden=8,
+                                        stop_bias=1.0, first_layer="sparse"))  # fmt: skip
+        collector = EpisodeCollector(env, actor, 100, max_steps=30,
+                                     reset_finished=reset_finished)  # fmt: skip
+        rounds[reset_finished] = [collector.round() for _ in range(2)]
+    (first, ends), (second, _) = rounds[True]
+    (first_, ends_), (second_, _) = rounds[False]
+    assert ends["length"].min() < 30  # rows finished early, and were reset (or not)
+    assert set(first.keys(True, True)) == set(first_.keys(True, True))
+    for key in first.keys(True, True):
+        assert torch.equal(first[key], first_[key]), key
+    assert torch.equal(ends["length"], ends_["length"])
+    assert not torch.equal(second["observation"][:10], second_["observation"][:10])
+
+
+def test_without_resets_finished_ants_stand_where_the_env_takes_partial_steps():
+    from torchrl_sketch.envs import CliffEnv
+
+    from torchrl_sketch.sketch import ContinuousSketchEnv
+
+    world = CliffEnv(batch_size=[6], seed=3, n_threads=1)
+    sketches = {t: world.rules.sketches[t] for t in ("path 0", "path 4")}
+    env = ContinuousSketchEnv(world, sketches, max_steps=40, max_subtask_steps=8)
+    g = torch.Generator().manual_seed(0)
+
+    def actor(td):  # stands, and STOPs now and then
+        td["action"] = torch.zeros(6, 8)
+        td["stop"] = (torch.rand(6, generator=g) < 0.2).long()
+        return td
+
+    collector = EpisodeCollector(env, actor, 10, max_steps=40, reset_finished=False)
+    kept, ends = collector.round()
+    length = ends["length"]
+    assert length.min() < length.max()  # some ants finished while others went on
+    assert torch.equal(env.steps, length)  # ... and took no step after their episode's end
+    assert collector.env_steps == int(length.sum()) and "_step" not in kept.keys()

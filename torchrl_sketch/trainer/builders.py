@@ -258,7 +258,8 @@ def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclu
     mode = "steps" if cfg is None else cfg.collector.mode
     if mode == "episodes":
         return EpisodeCollector(env, actor, frames_per_batch, gamma=cfg.loss.gamma,
-                                max_steps=cfg.env.max_steps)  # fmt: skip
+                                max_steps=cfg.env.max_steps,
+                                reset_finished=cfg.collector.reset_finished)  # fmt: skip
     if mode == "steps" and cfg is not None and cfg.collector.overlap:
         steps = StepCollector(env, actor, frames_per_batch, exclude=exclude, buffers=2)
         return OverlapCollector(steps, actor, seed=cfg.seed + 104_729)

@@ -283,6 +283,10 @@ class CollectorConfig:
     # distributed: the slices on Ray workers (pip install 'torchrl-sketch[distributed]')
     mode: str = "steps"
     overlap: bool = False  # steps: collect the next batch in a thread while this one trains
+    # episodes: reset a row whose episode ended during a round (its later episodes are not
+    # recorded) | false: leave it stepping unreset, or standing where the env honours partial
+    # steps (faster; the same recorded episodes in distribution, other random draws)
+    reset_finished: bool = True
     workers: int = 2  # distributed: Ray workers, each stepping n_envs / workers of the worlds
     worker_cpus: float = 1.0  # distributed: Ray CPUs reserved per worker
     # distributed: an existing Ray cluster ("auto": the one `ray start` made on this node, or

@@ -23,7 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 __all__ = ["EpisodeCollector", "discounted_returns"]
 
@@ -66,13 +66,24 @@ def worlds_of(env: EnvBase, collector: str) -> int:
     return int(env.batch_size[0])
 
 
+def _next_root(env: EnvBase, data: TensorDictBase) -> TensorDictBase:
+    """The next step's input: ``data["next"]`` with the carried entries, as
+    ``step_and_maybe_reset`` makes it (the env's own step-MDP helper where it has one)."""
+    helper = getattr(env, "_step_mdp", None)
+    return helper(data) if helper is not None else step_mdp(data, keep_other=True)
+
+
 class EpisodeCollector:
     """Rounds of one whole episode per env row; batches of their first transitions.
 
     Each round resets every row (each draws its task from ``env.task_probs`` at that moment) and
     steps all rows with ``policy`` (under ``torch.no_grad``) until every row's first episode is
-    done or ``max_steps`` steps have passed. The env resets finished rows itself
-    (``step_and_maybe_reset``); only each row's first episode is recorded. An episode cut by
+    done or ``max_steps`` steps have passed. Only each row's first episode is recorded. With
+    ``reset_finished`` the env resets finished rows itself (``step_and_maybe_reset``); without,
+    a finished row is left as it ended: stepped on unreset (its steps are not recorded), or,
+    where the env ``supports_partial_steps``, left out of the round's further steps (TorchRL's
+    ``"_step"`` mask). The recorded episodes are the same either way, but the resets' random
+    draws are missing without them, so the two modes give different, equally valid runs. An episode cut by
     ``max_steps`` keeps its transitions and gets ``("next", "truncated")`` and ``("next",
     "done")`` at its last one. Then, per episode, the discounted return-to-go goes to
     ``return_key`` (the forced STOPs' rewards included), the transitions whose STOP was forced
@@ -86,7 +97,7 @@ class EpisodeCollector:
     describe the rounds that made it (discarded transitions included):
 
     - ``env_steps``: world steps taken, ``n_envs`` per lockstep step (rows whose first episode
-      ended step on too);
+      ended step on too), or the recorded episodes' steps where the finished rows stand;
     - ``episode_steps``: steps of the recorded episodes (forced STOPs included);
     - ``episodes``, ``rounds``, ``discarded`` (transitions collected but not yielded);
     - ``episode_ends``: one row per episode (all of them, also those whose transitions were
@@ -107,6 +118,8 @@ class EpisodeCollector:
         return_key: where the return goes (the loss's ``value_target``).
         exploration_type: the policy's interaction mode while collecting (sampling, as TorchRL's
             ``Collector`` by default).
+        reset_finished: reset the rows whose first episode has ended (see above); ``False``
+            saves the resets, about a quarter of a crafting round at 100 worlds.
 
     Examples:
         >>> from torchrl_sketch import SketchEnv
@@ -131,6 +144,7 @@ class EpisodeCollector:
         max_steps: int | None = None,
         return_key: NestedKey = "value_target",
         exploration_type: ExplorationType = ExplorationType.RANDOM,
+        reset_finished: bool = True,
     ) -> None:
         n_envs = worlds_of(env, "EpisodeCollector")
         if int(frames_per_batch) < 1:
@@ -146,6 +160,7 @@ class EpisodeCollector:
         self.frames_per_batch, self.max_steps = int(frames_per_batch), int(max_steps)
         self.gamma, self.return_key = float(gamma), return_key
         self.exploration_type = exploration_type
+        self.reset_finished = bool(reset_finished)
         self.n_envs = n_envs
         self._next_traj = 0
         self._clear_counts()
@@ -193,10 +208,19 @@ class EpisodeCollector:
         alive = torch.ones(B, dtype=torch.bool, device=env.device)  # first episode still running
         length = torch.zeros(B, dtype=torch.long, device=env.device)
         steps = []
+        partial = not self.reset_finished and getattr(env, "supports_partial_steps", False)
         with set_exploration_type(self.exploration_type):
             td = env.reset()
             for _ in range(self.max_steps):
-                out, td = env.step_and_maybe_reset(self.policy(td))
+                td = self.policy(td)
+                if self.reset_finished:
+                    out, td = env.step_and_maybe_reset(td)
+                else:
+                    if partial:
+                        td.set("_step", alive.clone())
+                    out = env.step(td)
+                    out.pop("_step", None)  # the mask is the round's, not a transition's
+                    td = _next_root(env, out)
                 steps.append(out)
                 length += alive
                 alive &= ~out.get(("next", "done")).reshape(B)
@@ -206,7 +230,9 @@ class EpisodeCollector:
         T = data.shape[1]
         self.rounds += 1
         self.episodes += B
-        self.env_steps += B * T
+        # the row-steps the worlds took: every row every lockstep step, or, where the finished
+        # rows stood (partial steps), the recorded episodes' own
+        self.env_steps += int(length.sum()) if partial else B * T
         self.episode_steps += int(length.sum())
         rows = torch.arange(B, device=env.device)
         for key in ("truncated", "done"):  # an episode cut by the round's limit ends there
