@@ -23,7 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 __all__ = ["EpisodeCollector", "discounted_returns"]
 
@@ -66,13 +66,6 @@ def worlds_of(env: EnvBase, collector: str) -> int:
     return int(env.batch_size[0])
 
 
-def _next_root(env: EnvBase, data: TensorDictBase) -> TensorDictBase:
-    """The next step's input: ``data["next"]`` with the carried entries, as
-    ``step_and_maybe_reset`` makes it (the env's own step-MDP helper where it has one)."""
-    helper = getattr(env, "_step_mdp", None)
-    return helper(data) if helper is not None else step_mdp(data, keep_other=True)
-
-
 class EpisodeCollector:
     """Rounds of one whole episode per env row; batches of their first transitions.
 
@@ -83,9 +76,9 @@ class EpisodeCollector:
     a finished row is left as it ended: stepped on unreset (its steps are not recorded), or,
     where the env ``supports_partial_steps``, left out of the round's further steps (TorchRL's
     ``"_step"`` mask). The recorded episodes are the same either way, but the resets' random
-    draws are missing without them, so the two modes give different, equally valid runs. An episode cut by
-    ``max_steps`` keeps its transitions and gets ``("next", "truncated")`` and ``("next",
-    "done")`` at its last one. Then, per episode, the discounted return-to-go goes to
+    draws are missing without them, so the two modes give different, equally valid runs. An
+    episode cut by ``max_steps`` keeps its transitions and gets ``("next", "truncated")`` and
+    ``("next", "done")`` at its last one. Then, per episode, the discounted return-to-go goes to
     ``return_key`` (the forced STOPs' rewards included), the transitions whose STOP was forced
     (``force_stop``) are dropped and the rest are appended to the pending list: episodes in row
     order, each in time order. Once it holds ``frames_per_batch`` transitions, the first
@@ -220,7 +213,7 @@ class EpisodeCollector:
                         td.set("_step", alive.clone())
                     out = env.step(td)
                     out.pop("_step", None)  # the mask is the round's, not a transition's
-                    td = _next_root(env, out)
+                    td = env.step_mdp(out)  # the next root, as step_and_maybe_reset makes it
                 steps.append(out)
                 length += alive
                 alive &= ~out.get(("next", "done")).reshape(B)
