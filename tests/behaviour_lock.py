@@ -5,9 +5,12 @@ every tensor it produced (keys sorted, dtype, shape and bytes). ``tests/data/beh
 holds the digests recorded before a refactor; :mod:`test_behaviour_lock` compares against them,
 so a change of layout that changes a single bit of any rollout or of the trained weights fails.
 
-Regenerate (only when a behaviour change is intended, and say so in the commit):
+Float results differ across CPUs and library builds, so the file holds one record per machine
+(:func:`fingerprint`) and a machine is compared against its own. Record this machine (a new
+one, or after a behaviour change that is intended: say so in the commit, and name the changed
+cases, whose digests are then dropped from the other machines' records):
 
-    python tests/behaviour_lock.py --write
+    python tests/behaviour_lock.py --write [--changed train_faithful,...]
 """
 
 from __future__ import annotations
@@ -267,27 +270,59 @@ def run_case(name: str) -> str:
         torch.set_num_threads(threads)
 
 
+def load() -> list[dict]:
+    """The recorded machines: ``[{"fingerprint": ..., "digests": {case: sha256}}, ...]``."""
+    if not LOCK_FILE.is_file():
+        return []
+    data = json.loads(LOCK_FILE.read_text())
+    return data.get("records", [data])  # an older file: one machine
+
+
+def record_for(records: list[dict], here: dict[str, str]) -> dict | None:
+    """The record made on a machine like this one (same CPU and library builds), if any."""
+    return next((r for r in records if r["fingerprint"] == here), None)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", action="store_true", help="record the digests")
+    parser.add_argument("--write", action="store_true", help="record this machine's digests")
+    parser.add_argument(
+        "--changed", default="",
+        help="with --write: comma-separated cases whose behaviour was changed on purpose; their "
+        "digests are dropped from the other machines' records (those cases then skip there "
+        "until rerecorded). A case that differs from this machine's own record counts too.",
+    )  # fmt: skip
     parser.add_argument("cases", nargs="*", default=list(CASES))
     args = parser.parse_args(argv)
-    lock = json.loads(LOCK_FILE.read_text()) if LOCK_FILE.is_file() else {"digests": {}}
-    failed = []
+    unknown = [c for c in args.cases + [c for c in args.changed.split(",") if c] if c not in CASES]
+    if unknown:
+        parser.error(f"unknown cases {unknown}; the cases: {', '.join(CASES)}")
+    records, here = load(), fingerprint()
+    mine = record_for(records, here)
+    if mine is None:
+        print(f"no record for this machine ({here}); the recorded machines: "
+              f"{[r['fingerprint']['cpu'] for r in records]}")  # fmt: skip
+        mine = {"fingerprint": here, "digests": {}}
+        records.append(mine)
+    changed = {c for c in args.changed.split(",") if c}
     for name in args.cases:
         got = run_case(name)
-        want = lock["digests"].get(name)
-        print(f"{name:24s} {got[:16]}  {'same' if got == want else 'DIFFERENT'}")
-        if got != want:
-            failed.append(name)
-        lock["digests"][name] = got
-    if args.write:
-        lock["fingerprint"] = fingerprint()
-        LOCK_FILE.parent.mkdir(parents=True, exist_ok=True)
-        LOCK_FILE.write_text(json.dumps(lock, indent=1, sort_keys=True) + "\n")
-        print(f"wrote {LOCK_FILE}")
-        return 0
-    return 1 if failed else 0
+        want = mine["digests"].get(name)
+        state = "new" if want is None else "same" if got == want else "DIFFERENT"
+        print(f"{name:24s} {got[:16]}  {state}")
+        if want is not None and got != want:
+            changed.add(name)
+        mine["digests"][name] = got
+    if not args.write:
+        return 1 if changed or len(mine["digests"]) < len(args.cases) else 0
+    for other in records:
+        if other is not mine:
+            for name in changed:
+                other["digests"].pop(name, None)
+    LOCK_FILE.parent.mkdir(parents=True, exist_ok=True)
+    LOCK_FILE.write_text(json.dumps({"records": records}, indent=1, sort_keys=True) + "\n")
+    print(f"wrote {LOCK_FILE} ({len(records)} machine(s); dropped elsewhere: {sorted(changed)})")
+    return 0
 
 
 if __name__ == "__main__":

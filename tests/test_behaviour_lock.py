@@ -9,22 +9,29 @@ import json
 import behaviour_lock as lock
 import pytest
 
-RECORDED = json.loads(lock.LOCK_FILE.read_text())
+RECORDS = lock.load()
 
 
 @pytest.mark.parametrize("name", sorted(lock.CASES))
 def test_same_tensors_as_recorded(name):
     here = lock.fingerprint()
-    if RECORDED["fingerprint"] != here:
-        pytest.skip(f"lock recorded on {RECORDED['fingerprint']}, this machine is {here}")
-    assert lock.run_case(name) == RECORDED["digests"][name], (
+    mine = lock.record_for(RECORDS, here)
+    if mine is None:
+        pytest.skip(
+            f"no record for this machine ({here}): `python tests/behaviour_lock.py --write`"
+        )
+    if name not in mine["digests"]:
+        pytest.skip(f"{name}: changed on another machine since this one was recorded")
+    assert lock.run_case(name) == mine["digests"][name], (
         f"{name}: the tensors differ from the recorded ones; a behaviour change (intended? "
         "then `python tests/behaviour_lock.py --write` and say so in the commit)"
     )
 
 
 def test_every_case_is_recorded():
-    assert sorted(RECORDED["digests"]) == sorted(lock.CASES)
+    assert RECORDS, "no machine recorded"
+    assert {n for r in RECORDS for n in r["digests"]} == set(lock.CASES)
+    assert len({json.dumps(r["fingerprint"], sort_keys=True) for r in RECORDS}) == len(RECORDS)
 
 
 def test_digest_sees_one_bit():
