@@ -275,6 +275,29 @@ def launch(exp: Experiment, recipe: str, seeds, overrides, runs: Path, launcher,
         sys.argv = saved
 
 
+def launch_population(exp: Experiment, recipe: str, seeds, overrides, runs: Path) -> None:
+    """Each arm's seeds as one population in this process (``train_together``: their worlds
+    stepped as one batch), in the same run folders as the sweep's jobs."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchrl_sketch.train import CONF, train_together
+
+    arms_dir = write_arms(exp, runs / ".arms")
+    for arm in exp.arms:
+        _fresh_hydra()
+        with initialize_config_dir(CONF, version_base="1.3"):
+            cfgs = [OmegaConf.to_container(compose("config", job_overrides(
+                exp, recipe, arms_dir, overrides) + [f"+arm={arm}", f"seed={s}"]), resolve=True)
+                for s in seeds]  # fmt: skip
+        state = runs / f"{arm}_population_seeds{'-'.join(map(str, seeds))}.pt"
+        try:
+            train_together(cfgs, [runs / f"{arm}_seed{s}" for s in seeds], state,
+                           seed=104_729 + min(seeds))  # fmt: skip
+        except ValueError as err:  # not a whole-episode recipe, or runs that cannot share
+            raise ExperimentError(f"{exp.name} --population, arm {arm}: {err}") from None
+
+
 def _fresh_hydra() -> None:
     """Forgets a config composition an earlier sweep's job left in this process."""
     from hydra.core.global_hydra import GlobalHydra
@@ -341,6 +364,8 @@ def run(args, exp: Experiment) -> str:
             else f"--arms {','.join(args.arms)}: {exp.name} has no arm {unknown}; its arms: "
             f"{', '.join(exp.arms)}"
         )  # fmt: skip
+    if args.population and exp.name == "table1":
+        raise ExperimentError("--population: table1's runs are generalization.py's, not jobs")
     results, runs, figures = folders(args, exp, recipe)
     overrides = list(args.overrides)
     check_overrides(exp, overrides)
@@ -367,6 +392,8 @@ def run(args, exp: Experiment) -> str:
             write_manifest(folder, manifest)
         if exp.name == "table1":
             run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs)
+        elif args.population:
+            launch_population(chosen, recipe, seeds, all_overrides, runs)
         else:
             launch(chosen, recipe, seeds, all_overrides, runs, args.launcher, args.jobs)
     if exp.name == "table1":
@@ -397,6 +424,9 @@ def main(argv: list[str] | None = None) -> list[str]:
                    default=None, help="run only these arms, e.g. joint,option_critic")  # fmt: skip
     p.add_argument("--adopt", type=_adoption, action="append", default=[],
                    help="ARM:SEED=CHECKPOINT: a run trained outside the sweep, same config")  # fmt: skip
+    p.add_argument("--population", action="store_true",
+                   help="each arm's seeds as one population in this process, their worlds "
+                   "stepped as one batch (whole-episode recipes: --recipe faithful)")  # fmt: skip
     p.add_argument("--aggregate-only", action="store_true", help="only the tables and figures")
     p.add_argument("--results", default=None, help="this experiment's results folder")
     p.add_argument("--runs", default=None, help="this experiment's sweep folder")

@@ -68,6 +68,38 @@ def finished_result(trainer: Trainer, path: Path) -> dict | None:
     return result if enough and final.get("complete", True) else None
 
 
+def train_together(cfgs: list, run_dirs: list[Path], state_path: Path, seed: int = 0) -> list:
+    """The runs of ``cfgs`` (whole-episode recipes, one env config) as one population
+    (:func:`~torchrl_sketch.trainer.population.train_population`), each in its run folder as
+    a job of :func:`main` would be: resumed from its checkpoint, its final evaluation and
+    ``result.json`` written; runs already ended are left out. Returns the final completions."""
+    from omegaconf import OmegaConf
+
+    from torchrl_sketch.trainer.population import train_population
+
+    done, todo = {}, []
+    for i, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs)):
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / ".hydra").mkdir(exist_ok=True)
+        (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+        trainer = Trainer(cfg, run_dir=run_dir, progress=not todo)  # one bar: the first run's
+        result = finished_result(trainer, run_dir / "result.json")
+        if result is not None:
+            close_logger(trainer.logger)
+            done[i] = result["final"]["completion"]
+        else:
+            todo.append((i, trainer, run_dir))
+    if todo:
+        summaries = train_population([t for _, t, _ in todo], state_path, seed)
+        for (i, trainer, run_dir), summary in zip(todo, summaries):
+            final = trainer.finish()
+            write_result(trainer, summary, final, run_dir / "result.json")
+            done[i] = final["completion"]
+            print(f"{run_dir}: completion {final['completion']:.3f} after {summary['episodes']} "
+                  f"episodes, {summary['minutes']:.1f} min (the population's)")  # fmt: skip
+    return [done[i] for i in range(len(cfgs))]
+
+
 @hydra.main(config_path=CONF, config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> float:
     tune_malloc()

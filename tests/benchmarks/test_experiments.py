@@ -301,3 +301,30 @@ def test_the_bootstrap_intervals_are_the_same_on_every_aggregation():
     for k in scores:
         np.testing.assert_array_equal(first[1][k], again[1][k])
     assert first[1]["a"][0] < first[0]["a"] < first[1]["a"][1]
+
+
+def test_population_trains_an_arms_seeds_together_and_a_rerun_resumes(tmp_path):
+    """``--population``: fig4c's two seeds as one population (their worlds one batch), each in
+    its job's folder with its result file; a rerun leaves the ended runs as they are; the
+    improved recipe (slices, not whole episodes) is refused."""
+    threads = torch.get_num_threads()
+    base = ["fig4c", "--recipe", "faithful", "--budget", "smoke", "--seeds", "0,1",
+            "--population", "--root", str(tmp_path)]  # fmt: skip
+    try:
+        line = main(base)[-1]
+        runs = tmp_path / "runs" / "fig4c_faithful"
+        results = [read(tmp_path / "results" / "fig4c_faithful" / f"modular_seed{s}.json")
+                   for s in (0, 1)]  # fmt: skip
+        assert (runs / "modular_population_seeds0-1.pt").is_file()
+        assert [r["updates"] for r in results] == [3, 3] and "modular" in line
+        assert results[0]["final"]["per_task"] != results[1]["final"]["per_task"] or (
+            results[0]["curve"] != results[1]["curve"]
+        )
+        before = digest(runs / "modular_seed0")
+        main(base)
+        assert digest(runs / "modular_seed0") == before  # ended: left as it is
+        with pytest.raises(SystemExit, match="--population, arm modular: .*reset_finished=false"):
+            main(["fig4c", "--budget", "smoke", "--seeds", "0,1", "--population", "--root",
+                  str(tmp_path / "fast")])  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)

@@ -259,7 +259,8 @@ def make_collector(env: SketchEnv, actor, frames_per_batch: int, cfg=None, exclu
     if mode == "episodes":
         return EpisodeCollector(env, actor, frames_per_batch, gamma=cfg.loss.gamma,
                                 max_steps=cfg.env.max_steps,
-                                reset_finished=cfg.collector.reset_finished)  # fmt: skip
+                                reset_finished=cfg.collector.reset_finished,
+                                exclude=exclude)  # fmt: skip
     if mode == "steps" and cfg is not None and cfg.collector.overlap:
         steps = StepCollector(env, actor, frames_per_batch, exclude=exclude, buffers=2)
         return OverlapCollector(steps, actor, seed=cfg.seed + 104_729)

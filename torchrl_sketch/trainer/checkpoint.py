@@ -68,7 +68,9 @@ def trainer_state(trainer) -> dict[str, Any]:
     return {
         **identity(trainer),
         "collector": collector,
-        "policy": trainer.policy.state_dict(),
+        # copies: a population's runs hold their weights as views of one storage, which
+        # torch.save would write whole (trainer/population.py)
+        "policy": {k: v.clone() for k, v in trainer.policy.state_dict().items()},
         "critic": {} if trainer.critic is None else trainer.critic.state_dict(),
         "learner": None if trainer.learner is None else trainer.learner.state_dict(),
         "optim": trainer.optim.state_dict(),

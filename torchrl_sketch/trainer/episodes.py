@@ -16,7 +16,7 @@ flat TensorDicts with the keys TorchRL's ``Collector`` yields plus the return.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -113,6 +113,8 @@ class EpisodeCollector:
             ``Collector`` by default).
         reset_finished: reset the rows whose first episode has ended (see above); ``False``
             saves the resets, about a quarter of a crafting round at 100 worlds.
+        exclude: entries left out of the batches, at the root and under ``"next"`` (the
+            dense ``observation`` where only its non-zeros are read).
 
     Examples:
         >>> from torchrl_sketch import SketchEnv
@@ -138,6 +140,7 @@ class EpisodeCollector:
         return_key: NestedKey = "value_target",
         exploration_type: ExplorationType = ExplorationType.RANDOM,
         reset_finished: bool = True,
+        exclude: Sequence[NestedKey] = (),
     ) -> None:
         n_envs = worlds_of(env, "EpisodeCollector")
         if int(frames_per_batch) < 1:
@@ -154,6 +157,8 @@ class EpisodeCollector:
         self.gamma, self.return_key = float(gamma), return_key
         self.exploration_type = exploration_type
         self.reset_finished = bool(reset_finished)
+        # entries no module reads (the dense observation beside its non-zeros): not stored
+        self._drop = [*exclude, *(("next", k) for k in exclude if isinstance(k, str))]
         self.n_envs = n_envs
         self._next_traj = 0
         self._clear_counts()
@@ -190,20 +195,34 @@ class EpisodeCollector:
         return torch.cat(pending, 0)[: self.frames_per_batch]
 
     @torch.no_grad()
-    def round(self) -> tuple[TensorDictBase, TensorDictBase]:
+    def round(
+        self, tasks: torch.Tensor | None = None, record: torch.Tensor | None = None
+    ) -> tuple[TensorDictBase, TensorDictBase]:
         """One lockstep round of ``n_envs`` episodes.
+
+        Args:
+            tasks: long ``(n_envs,)``: each row's task (default: drawn from ``env.task_probs``).
+            record: bool ``(n_envs,)``: the rows whose episodes the round records (default: all);
+                the others are reset with the rest, record nothing and get no summary row
+                (they stand where the env takes partial steps; without resets, below).
 
         Returns:
             ``(transitions, episode_ends)``: the round's kept transitions (flat, with the
-            return, no forced STOP) and one summary row per episode (see the class docstring).
+            return, no forced STOP) and one summary row per recorded episode (see the class
+            docstring).
         """
         env, B = self.env, self.n_envs
-        alive = torch.ones(B, dtype=torch.bool, device=env.device)  # first episode still running
+        if record is not None and self.reset_finished:
+            raise ValueError("round(record=...) leaves rows out: it needs reset_finished=False")
+        alive = (torch.ones(B, dtype=torch.bool, device=env.device) if record is None
+                 else record.to(env.device, torch.bool).clone())  # first episode still running  # fmt: skip
+        recorded = alive.clone()
         length = torch.zeros(B, dtype=torch.long, device=env.device)
         steps = []
         partial = not self.reset_finished and getattr(env, "supports_partial_steps", False)
         with set_exploration_type(self.exploration_type):
-            td = env.reset()
+            start = None if tasks is None else TensorDict({"task": tasks}, batch_size=[B])
+            td = env.reset(start)
             for _ in range(self.max_steps):
                 td = self.policy(td)
                 if self.reset_finished:
@@ -214,7 +233,7 @@ class EpisodeCollector:
                     out = env.step(td)
                     out.pop("_step", None)  # the mask is the round's, not a transition's
                     td = env.step_mdp(out)  # the next root, as step_and_maybe_reset makes it
-                steps.append(out)
+                steps.append(out.exclude(*self._drop) if self._drop else out)
                 length += alive
                 alive &= ~out.get(("next", "done")).reshape(B)
                 if not alive.any():
@@ -222,7 +241,7 @@ class EpisodeCollector:
         data = torch.stack(steps, 1)  # [B, T], copied out of the per-step outputs
         T = data.shape[1]
         self.rounds += 1
-        self.episodes += B
+        self.episodes += int(recorded.sum())
         # the row-steps the worlds took: every row every lockstep step, or, where the finished
         # rows stood (partial steps), the recorded episodes' own
         self.env_steps += int(length.sum()) if partial else B * T
@@ -240,7 +259,8 @@ class EpisodeCollector:
         # data[keep] as one index for every entry (a mask per entry finds its rows each time)
         at = keep.reshape(-1).nonzero().squeeze(1)
         kept = data.reshape(-1).apply(lambda v: v.index_select(0, at), batch_size=[at.numel()])
-        return kept, self._episode_ends(data, rows, length, reward, inside)
+        ends = self._episode_ends(data, rows, length.clamp_min(1), reward, inside)
+        return kept, (ends if bool(recorded.all()) else ends[recorded])
 
     def _episode_ends(
         self,

@@ -341,9 +341,19 @@ class Trainer:
 
     def train(self) -> dict[str, Any]:
         """Trains until a stop criterion (updates, frames, episodes, minutes, target) holds."""
+        run = self.begin_training()
+        iterator = iter(self.collector)
+        while not self.budget_spent():
+            if self.train_step(next(iterator), run):
+                break
+        return self.end_training(run)
+
+    def begin_training(self) -> dict[str, Any]:
+        """Starts a call of training (its progress bar and clock): the state that
+        :meth:`train_step` and :meth:`end_training` carry. :meth:`train` is the three in a
+        loop; a driver that feeds batches itself (a population) calls them."""
         from tqdm.auto import tqdm
 
-        c = self.cfg
         self.calls += 1
         if self.progress and self.run_dir is not None:
             tqdm.write(f"run folder: {self.run_dir}")
@@ -355,51 +365,59 @@ class Trainer:
                    dynamic_ncols=True, unit="upd" if not bounded else "‰",
                    bar_format=None if not bounded else
                    "{l_bar}{bar}| [{elapsed}<{remaining}{postfix}]")  # fmt: skip
-        completion = float("nan")
-        start = time.perf_counter() - self.elapsed
-        iterator = iter(self.collector)
-        overlap = isinstance(self.collector, OverlapCollector)
-        while not self.budget_spent():
-            batch = next(iterator)
-            if self.episodic:  # every step the worlds took, every episode of the rounds
-                self.frames += self.collector.env_steps
-                self.episodes += self.curriculum.update(self.collector.episode_ends)
-            else:
-                self.frames += batch.numel()
-                self.episodes += self.curriculum.update(batch)
-            self.curriculum.step()  # the authors' period mode recomputes every N updates
-            self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
-            if overlap:  # the next batch fills in a thread while this one trains
-                self.collector.prefetch()
-            stats = self._update(batch)
-            self.updates += 1
-            self.elapsed = time.perf_counter() - start
-            fps = self.frames / max(self.elapsed, 1e-9)
-            row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
-                   "minutes": self.elapsed / 60, "l_max": self.curriculum.l_max}  # fmt: skip
-            if c.eval.every and self.updates % c.eval.every == 0:
-                completion = self._evaluate_and_log(row)
-            log_scalars(self.logger, {**{f"train/{k}": v for k, v in stats.items()},
-                                      **self.curriculum.log_dict(),
-                                      "train/episodes": self.episodes, "train/fps": fps},
-                        self.frames)  # fmt: skip
-            bar.update(int(1000 * self._progress()) - bar.n if bounded else 1)
-            bar.set_postfix(upd=self.updates, eps=self.episodes, l_max=self.curriculum.l_max,
-                            completion=f"{completion:.2f}", fps=f"{fps:,.0f}")  # fmt: skip
-            every = c.checkpoint.every
-            if every and self.run_dir is not None and self.updates % every == 0:
-                self.save_checkpoint(self.run_dir / "checkpoint.pt")
-            target = c.eval.target_completion
-            if target is not None and completion >= target:
-                break
-        bar.close()
-        if overlap:  # nothing runs beside the caller once train() returns
+        return {"bar": bar, "bounded": bounded, "completion": float("nan"),
+                "start": time.perf_counter() - self.elapsed,
+                "overlap": isinstance(self.collector, OverlapCollector)}  # fmt: skip
+
+    def train_step(self, batch: TensorDictBase, run: dict[str, Any]) -> bool:
+        """One update on ``batch`` (from ``self.collector``, whose counters describe it), its
+        curriculum step, evaluation, logging and checkpoint. Returns ``True`` where the
+        target completion is reached."""
+        c = self.cfg
+        if self.episodic:  # every step the worlds took, every episode of the rounds
+            self.frames += self.collector.env_steps
+            self.episodes += self.curriculum.update(self.collector.episode_ends)
+        else:
+            self.frames += batch.numel()
+            self.episodes += self.curriculum.update(batch)
+        self.curriculum.step()  # the authors' period mode recomputes every N updates
+        self.env.task_probs = self.curriculum.probs()  # the next batch's task distribution
+        if run["overlap"]:  # the next batch fills in a thread while this one trains
+            self.collector.prefetch()
+        stats = self._update(batch)
+        self.updates += 1
+        self.elapsed = time.perf_counter() - run["start"]
+        fps = self.frames / max(self.elapsed, 1e-9)
+        row = {"update": self.updates, "frames": self.frames, "episodes": self.episodes,
+               "minutes": self.elapsed / 60, "l_max": self.curriculum.l_max}  # fmt: skip
+        if c.eval.every and self.updates % c.eval.every == 0:
+            run["completion"] = self._evaluate_and_log(row)
+        log_scalars(self.logger, {**{f"train/{k}": v for k, v in stats.items()},
+                                  **self.curriculum.log_dict(),
+                                  "train/episodes": self.episodes, "train/fps": fps},
+                    self.frames)  # fmt: skip
+        bar, bounded = run["bar"], run["bounded"]
+        bar.update(int(1000 * self._progress()) - bar.n if bounded else 1)
+        bar.set_postfix(upd=self.updates, eps=self.episodes, l_max=self.curriculum.l_max,
+                        completion=f"{run['completion']:.2f}", fps=f"{fps:,.0f}")  # fmt: skip
+        every = c.checkpoint.every
+        if every and self.run_dir is not None and self.updates % every == 0:
+            self.save_checkpoint(self.run_dir / "checkpoint.pt")
+        target = c.eval.target_completion
+        return target is not None and run["completion"] >= target
+
+    def end_training(self, run: dict[str, Any]) -> dict[str, Any]:
+        """Ends the call that :meth:`begin_training` started (its last checkpoint); the
+        summary that :meth:`train` returns."""
+        c = self.cfg
+        run["bar"].close()
+        if run["overlap"]:  # nothing runs beside the caller once train() returns
             self.collector.wait()
         saved = self.last_good is not None and self._saved_at == self.updates
         if self.run_dir is not None and c.checkpoint.every and not saved:
             self.save_checkpoint(self.run_dir / "checkpoint.pt")
         return {"updates": self.updates, "frames": self.frames, "episodes": self.episodes,
-                "minutes": self.elapsed / 60, "completion": completion,
+                "minutes": self.elapsed / 60, "completion": run["completion"],
                 "fps": self.frames / max(self.elapsed, 1e-9), "history": self.history,
                 "best": self.best(), "warm_start": self.warm_start_info,
                 "calls": self.calls}  # fmt: skip

@@ -1,0 +1,154 @@
+"""Runs stepped as one batch of worlds (torchrl_sketch/trainer/population.py): each run gets
+its own block's episodes and counters, the fused actor computes each run's actor, and a
+population resumes exactly."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl_sketch.envs import CraftEnv
+
+from torchrl_sketch import SketchEnv
+from torchrl_sketch.modules.policy import SketchPolicy, make_actor
+from torchrl_sketch.train import CONF
+from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer.checkpoint import CheckpointError
+from torchrl_sketch.trainer.population import (
+    PopulationCollector,
+    fuse_actors,
+    train_population,
+)
+
+N = 4  # worlds per run
+
+
+def _env(runs: int = 2, seed: int = 0) -> SketchEnv:
+    return SketchEnv(CraftEnv(batch_size=[runs * N], seed=seed), max_steps=12)
+
+
+def _actor(env: SketchEnv, seed: int, favourite: int | None = None):
+    torch.manual_seed(seed)
+    actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, hidden=16))
+    if favourite is not None:  # this run always takes one action (never STOP)
+        with torch.no_grad():
+            b2 = actor.module[0].stack.b2
+            b2.fill_(-50.0)
+            b2[:, favourite] = 50.0
+    return actor
+
+
+@pytest.mark.parametrize("fuse", [True, False])
+def test_each_run_gets_its_own_blocks_episodes(fuse):
+    env = _env()
+    actors = [_actor(env, 0, favourite=0), _actor(env, 1, favourite=2)]
+    pop = PopulationCollector(env, actors, frames_per_batch=30, gamma=0.9, seed=3, fuse=fuse)
+    assert (pop.fused is not None) == fuse
+    probs = [torch.eye(len(env.task_names))[i] for i in (0, 3)]  # run 0: task 0, run 1: task 3
+    for _ in range(3):
+        with set_exploration_type(ExplorationType.RANDOM):
+            batches = pop.next_batches([0, 1], probs)
+        for s, favourite, task in ((0, 0, 0), (1, 2, 3)):
+            batch, m = batches[s], pop.members[s]
+            assert batch.shape == (30,)
+            assert (batch["action"] == favourite).all()  # acted with its own actor
+            assert (batch["task"] == task).all() and (m.episode_ends["task"] == task).all()
+            assert m.episodes == N * m.rounds == m.episode_ends.shape[0]
+            # as its own collector: the episodes of the rounds it needed, the rest discarded
+            assert m.episode_steps == int(m.episode_ends["length"].sum())
+            assert 0 <= m.discarded < m.episode_steps
+            assert m.env_steps == N * m.rounds * 12  # never STOPs: every episode runs 12 steps
+            ids = batch["collector", "traj_ids"]
+            assert ids.min() >= m.next_traj - N * m.rounds and ids.max() < m.next_traj
+
+
+def test_a_run_that_holds_enough_records_nothing_more():
+    env = _env()
+    actors = [_actor(env, 0, favourite=0), _actor(env, 1, favourite=0)]
+    pop = PopulationCollector(env, actors, frames_per_batch=30, gamma=0.9, seed=3)
+    with set_exploration_type(ExplorationType.RANDOM):
+        batches = pop.next_batches([1], [env.task_probs] * 2)  # run 0 is not asking
+    assert list(batches) == [1] and pop.members[0].rounds == 0
+    assert pop.members[1].rounds == 1 and pop.members[1].discarded == N * 12 - 30
+
+
+def test_fused_actor_is_each_runs_actor_on_its_rows():
+    env = _env()
+    actors = [_actor(env, 0), _actor(env, 1)]
+    td = env.reset()
+    with torch.no_grad():
+        before = [a.module[0](td[s * N : (s + 1) * N].clone())["logits"] for s, a in
+                  enumerate(actors)]  # fmt: skip
+    fused = fuse_actors(actors)
+    per = len(env.symbols)
+    shifted = td.clone()
+    shifted["symbol"] = td["symbol"] + per * (torch.arange(2 * N) // N)
+    with torch.no_grad():
+        logits = fused.module[0](shifted)["logits"]
+        for s, a in enumerate(actors):  # the runs' own forward is unchanged by the fusion
+            assert torch.equal(a.module[0](td[s * N : (s + 1) * N].clone())["logits"], before[s])
+    torch.testing.assert_close(logits, torch.cat(before), rtol=1e-5, atol=1e-5)
+    with torch.no_grad():  # an in-place update of a run's weights (an optimizer step)
+        actors[1].module[0].stack.b2.add_(1.0)
+        moved = fused.module[0](shifted)["logits"]
+    torch.testing.assert_close(moved[N:], logits[N:] + 1.0, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(moved[:N], logits[:N])
+    # a run's saved weights are its own, not the fused storage
+    w1 = actors[0].module[0].stack.w1
+    assert w1.untyped_storage().nbytes() == 2 * w1.numel() * 4
+    saved = {k: v.clone() for k, v in actors[0].module[0].state_dict().items()}
+    assert saved["module.w1"].untyped_storage().nbytes() == w1.numel() * 4
+
+
+def _trainer(seed: int, run_dir, updates: int, *extra: str) -> Trainer:
+    overrides = ["recipe=faithful", "logger=none", "threads=1", f"seed={seed}", "env.n_envs=10",
+                 "env.max_steps=30", "collector.frames_per_batch=100", "collector.max_episodes=null",
+                 f"collector.max_updates={updates}", "curriculum.period=2", "eval.every=0",
+                 "checkpoint.every=2", f"checkpoint.resume={'auto' if run_dir else 'null'}",
+                 *extra]  # fmt: skip
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("config", overrides=overrides), resolve=True)
+    return Trainer(cfg, run_dir=run_dir)
+
+
+def _weights(trainer: Trainer) -> dict:
+    return {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+
+
+def test_population_resumes_exactly(tmp_path):
+    straight = [_trainer(s, tmp_path / f"a{s}", 4) for s in (0, 1)]
+    out = train_population(straight, tmp_path / "a.pt", seed=7)
+    assert [o["updates"] for o in out] == [4, 4]
+    first = [_trainer(s, tmp_path / f"b{s}", 2) for s in (0, 1)]
+    train_population(first, tmp_path / "b.pt", seed=7)
+    resumed = [_trainer(s, tmp_path / f"b{s}", 4) for s in (0, 1)]
+    assert [t.updates for t in resumed] == [2, 2]
+    train_population(resumed, tmp_path / "b.pt", seed=7)
+    for a, b in zip(straight, resumed):
+        assert (a.updates, a.episodes, a.frames) == (b.updates, b.episodes, b.frames)
+        wa, wb = _weights(a), _weights(b)
+        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert not all(torch.equal(v, _weights(straight[1])[k]) for k, v in
+                   _weights(straight[0]).items() if k.endswith("w1"))  # fmt: skip
+    # a checkpoint holds its run's weights alone (not the fused storage)
+    assert (tmp_path / "a0" / "checkpoint.pt").stat().st_size < 1.5 * (
+        sum(v.numel() * 4 for v in straight[0].policy.state_dict().values()) * 2 + 4e6
+    )
+
+
+def test_population_refuses_what_it_cannot_share(tmp_path):
+    resetting = [_trainer(0, None, 2), _trainer(1, None, 2, "collector.reset_finished=true")]
+    with pytest.raises(ValueError, match="reset_finished=false"):
+        train_population(resetting)
+    other_env = [_trainer(0, None, 2), _trainer(1, None, 2, "env.n_envs=20")]
+    with pytest.raises(ValueError, match="differ in their collection"):
+        train_population(other_env)
+    train_population([_trainer(s, tmp_path / f"r{s}", 2) for s in (0, 1)], tmp_path / "p.pt")
+    (tmp_path / "r1" / "checkpoint.pt").unlink()  # run 1 starts again, run 0 resumes at 2
+    with pytest.raises(CheckpointError, match="at updates"):
+        train_population([_trainer(s, tmp_path / f"r{s}", 4) for s in (0, 1)],
+                         tmp_path / "p.pt")  # fmt: skip
+    with pytest.raises(CheckpointError, match="without the population's state file"):
+        train_population([_trainer(0, tmp_path / "r0", 4), _trainer(1, None, 4)])

@@ -1,0 +1,326 @@
+"""Several whole-episode runs stepped as one batch of worlds (a population).
+
+The faithful recipe collects whole episodes from 100 worlds in lockstep (arXiv 1611.01796, as
+the authors' trainer), and a step of 100 worlds costs hardly less than one of 300: the time
+goes to per-call overhead, not to the worlds. A population of ``S`` runs (the seeds of one
+arm, say) steps ``S x n_envs`` worlds together: block ``s`` (rows ``s*n_envs`` to
+``(s+1)*n_envs - 1``) acts with run ``s``'s actor and draws its tasks from run ``s``'s
+curriculum, and each run trains on what its own :class:`EpisodeCollector` would have given it,
+in distribution: rounds until it holds ``frames_per_batch`` transitions, the first of them,
+the rest discarded, its counters as that collector's. A round that a run does not need (it
+holds enough, or it has finished) records nothing of its block. The runs share the worlds'
+and the sampling's random streams, so a run's random draws depend on its population; each
+run keeps its own policy, critic, optimizer, curriculum, evaluations and checkpoints.
+
+:func:`train_population` trains a list of :class:`~torchrl_sketch.trainer.Trainer` this way;
+its state file (the shared worlds' and random streams' state) makes a resume exact.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from copy import deepcopy
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+
+from torchrl_sketch.trainer.checkpoint import CheckpointError
+from torchrl_sketch.trainer.episodes import EpisodeCollector, worlds_of
+
+__all__ = ["PopulationCollector", "PopulationMember", "fuse_actors", "train_population"]
+
+
+class PopulationMember:
+    """Run ``s``'s view of a :class:`PopulationCollector`: after each batch, the counters that
+    an :class:`EpisodeCollector` sets (``env_steps``, ``episode_steps``, ``episodes``,
+    ``rounds``, ``discarded``, ``episode_ends``), for the run's trainer to read."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.next_traj = 0
+        self.episode_ends: TensorDictBase | None = None
+        self.clear()
+
+    def clear(self) -> None:
+        self.env_steps = self.episode_steps = self.episodes = self.rounds = self.discarded = 0
+
+    def reset(self, **kwargs) -> None:
+        """Nothing: the population restores its worlds (:func:`train_population`)."""
+
+    def shutdown(self) -> None:
+        """Nothing to release."""
+
+    def __iter__(self):
+        raise TypeError(
+            "a population member's batches come from PopulationCollector.next_batches, one "
+            "round of all the runs' worlds at a time"
+        )
+
+
+class PopulationCollector:
+    """Whole-episode rounds of ``len(actors)`` runs over one env of ``len(actors) * n_envs``
+    worlds (see the module docstring).
+
+    Args:
+        env: a batched sketch env, one batch dimension, ``n_envs`` rows per actor.
+        actors: each run's actor (block ``s`` of the rows acts with ``actors[s]``).
+        frames_per_batch, gamma, max_steps, return_key, exploration_type: as
+            :class:`EpisodeCollector`'s, the same for every run; finished worlds are never
+            reset within a round (``reset_finished=False``: a block's task draws are its run's).
+        seed: seeds the task draws.
+        exclude: entries left out of the batches (:class:`EpisodeCollector`'s).
+        fuse: where every actor is a :class:`~torchrl_sketch.modules.CategoricalActor` over a
+            :class:`~torchrl_sketch.modules.SketchPolicy` of one shape, act with one forward of
+            all the rows (:func:`fuse_actors`) instead of one per run.
+    """
+
+    def __init__(self, env, actors: Sequence, frames_per_batch: int, gamma: float = 0.9,
+                 max_steps: int | None = None, return_key="value_target",
+                 exploration_type=None, seed: int = 0, fuse: bool = True,
+                 exclude=()) -> None:  # fmt: skip
+        rows, S = worlds_of(env, "PopulationCollector"), len(actors)
+        if S < 1 or rows % S:
+            raise ValueError(
+                f"PopulationCollector: {rows} worlds for {S} actors; expected a positive "
+                "number of actors dividing the env's batch (n_envs worlds per run)"
+            )
+        kwargs = {} if exploration_type is None else {"exploration_type": exploration_type}
+        self.inner = EpisodeCollector(env, self._act, frames_per_batch, gamma, max_steps,
+                                      return_key, reset_finished=False, exclude=exclude,
+                                      **kwargs)  # fmt: skip
+        self.env, self.actors, self.n = env, list(actors), rows // S
+        self.frames_per_batch = int(frames_per_batch)
+        self.members = [PopulationMember(s) for s in range(S)]
+        self.rng = torch.Generator().manual_seed(int(seed))
+        self.partial = bool(getattr(env, "supports_partial_steps", False))
+        self.fused = fuse_actors(self.actors) if fuse else None
+        if self.fused is not None:
+            per = self.actors[0].module[0].stack.n_symbols
+            rows = torch.arange(S * self.n, device=env.device)
+            self._symbol_offset = (rows // self.n) * per
+
+    def _act(self, td: TensorDictBase) -> TensorDictBase:
+        if self.fused is not None:  # one forward: each row's symbol in its run's stack
+            f = self.fused
+            inputs = {k: td.get(k) for k in f.in_keys}
+            inputs["symbol"] = inputs["symbol"] + self._symbol_offset.view_as(inputs["symbol"])
+            out = f(TensorDict(inputs, batch_size=td.batch_size, device=td.device))
+            for k in f.out_keys:
+                td.set(k, out.get(k))
+            return td
+        # each actor sees its block's entries that it reads; their outputs go back into td
+        n, outs = self.n, []
+        for s, a in enumerate(self.actors):
+            block = {k: td.get(k)[s * n : (s + 1) * n] for k in a.in_keys}
+            outs.append(a(TensorDict(block, batch_size=[n], device=td.device)))
+        for k in self.actors[0].out_keys:
+            td.set(k, torch.cat([o.get(k) for o in outs], 0))
+        return td
+
+    def _tasks(self, need: list[int], probs: Sequence[torch.Tensor]) -> torch.Tensor:
+        n_tasks = len(self.env.task_names)
+        uniform = torch.full((n_tasks,), 1.0 / n_tasks)
+        return torch.cat([
+            torch.multinomial(torch.as_tensor(probs[s]).detach().float().cpu() if s in need
+                              else uniform, self.n, replacement=True, generator=self.rng)
+            for s in range(len(self.actors))
+        ]).to(self.env.device)  # fmt: skip
+
+    def next_batches(self, active: Sequence[int], probs: Sequence[torch.Tensor]) -> dict:
+        """Rounds until every run in ``active`` holds ``frames_per_batch`` transitions.
+
+        Args:
+            active: the runs that want a batch (indices into ``actors``).
+            probs: every run's task distribution (``probs[s]`` over ``env.task_names``).
+
+        Returns:
+            ``{s: batch}`` for ``s`` in ``active``; ``members[s]`` describes the rounds.
+        """
+        F, n = self.frames_per_batch, self.n
+        need = sorted(set(int(s) for s in active))
+        pending = {s: [] for s in need}
+        ends = {s: [] for s in need}
+        have = dict.fromkeys(need, 0)
+        for s in need:
+            self.members[s].clear()
+        while need:
+            record = torch.zeros(len(self.actors) * n, dtype=torch.bool)
+            for s in need:
+                record[s * n : (s + 1) * n] = True
+            base = self.inner._next_traj
+            kept, summary = self.inner.round(self._tasks(need, probs), record)
+            # the kept transitions are in row order: each block's are one slice (a view)
+            block = (kept.get(("collector", "traj_ids")).reshape(-1) - base) // n
+            cut = torch.searchsorted(block, torch.tensor(need + [len(self.actors)])).tolist()
+            for i, s in enumerate(need):
+                m = self.members[s]
+                mine = kept[cut[i] : cut[i + 1]]
+                mine.set(("collector", "traj_ids"), mine.get(("collector", "traj_ids"))
+                         - base - s * n + m.next_traj)  # fmt: skip
+                e = summary[i * n : (i + 1) * n].clone()
+                e.set(("collector", "traj_ids"), e.get(("collector", "traj_ids"))
+                      - base - s * n + m.next_traj)  # fmt: skip
+                length = e.get("length")
+                m.next_traj += n
+                m.rounds += 1
+                m.episodes += n
+                m.episode_steps += int(length.sum())
+                # as its own collector counts: its worlds' lockstep steps, or the episodes'
+                m.env_steps += int(length.sum()) if self.partial else n * int(length.max())
+                pending[s].append(mine)
+                ends[s].append(e)
+                have[s] += mine.shape[0]
+            need = [s for s in need if have[s] < F]
+        out = {}
+        for s in pending:
+            m = self.members[s]
+            m.discarded = have[s] - F
+            m.episode_ends = torch.cat(ends[s], 0)
+            out[s] = torch.cat(pending[s], 0)[:F]
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"env": self.env.runtime_state(), "rng": self.rng.get_state(),
+                "torch_rng": torch.get_rng_state(), "inner_next_traj": self.inner._next_traj,
+                "next_traj": [m.next_traj for m in self.members]}  # fmt: skip
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.inner.reset(restore=state["env"])
+        self.rng.set_state(state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+        self.inner._next_traj = int(state["inner_next_traj"])
+        for m, t in zip(self.members, state["next_traj"]):
+            m.next_traj = int(t)
+
+
+def fuse_actors(actors: Sequence):
+    """One actor that computes each run's actor on its rows, or ``None`` where the actors are
+    not all :class:`CategoricalActor` over a plain :class:`SketchPolicy` of the same shape.
+
+    The runs' subpolicy stacks are moved into one stack of ``len(actors) * n_symbols``
+    symbols: each run's parameters become views of its block of the fused stack's (their
+    values, gradients and optimizers untouched), so the fused actor always reads the runs'
+    current weights. Its symbol ``s * n_symbols + b`` is run ``s``'s symbol ``b``. (Saved
+    state dicts are cloned: a view would save the fused storage.)
+    """
+    from torchrl_sketch.modules.policy import CategoricalActor, SketchPolicy, SubpolicyStack
+
+    def shape(a):
+        if type(a) is not CategoricalActor or type(a.module[0]) is not SketchPolicy:
+            return None
+        st = a.module[0].stack
+        if type(st) is not SubpolicyStack or getattr(a.module[0], "norm", None) is not None:
+            return None
+        return (st.n_symbols, st.in_dim, st.n_actions, st.hidden, st.first_layer,
+                tuple(a.module[0].in_keys), tuple(a.out_keys), st.w1.device)  # fmt: skip
+
+    shapes = {shape(a) for a in actors}
+    if None in shapes or len(shapes) != 1:
+        return None
+    stacks = [a.module[0].stack for a in actors]
+    fused = deepcopy(actors[0])
+    fst, per = fused.module[0].stack, stacks[0].n_symbols
+    with torch.no_grad():
+        for name in ("w1", "b1", "w2", "b2"):
+            big = torch.cat([getattr(st, name).detach() for st in stacks], 0)
+            for s, st in enumerate(stacks):
+                getattr(st, name).data = big[s * per : (s + 1) * per]
+            setattr(fst, name, nn.Parameter(big, requires_grad=False))
+    fst.n_symbols = len(actors) * per
+    fst.frozen = torch.zeros(fst.n_symbols, dtype=torch.bool, device=fst.frozen.device)
+    fused.module[0].symbols = [f"{s}:{b}" for s in range(len(actors))
+                               for b in fused.module[0].symbols]  # fmt: skip
+    return fused
+
+
+def _check_members(trainers: Sequence) -> EpisodeCollector:
+    if not trainers:
+        raise ValueError("train_population: no trainers")
+    first = trainers[0]
+    for t in trainers:
+        col = t.collector
+        if not isinstance(col, EpisodeCollector) or col.reset_finished:
+            raise ValueError(
+                f"train_population: the run of seed {t.seed} collects with "
+                f"{type(col).__name__}{'' if not isinstance(col, EpisodeCollector) else ' (reset_finished=True)'};"
+                " a population needs collector.mode=episodes with collector.reset_finished=false"
+            )  # fmt: skip
+        same = ("frames_per_batch", "gamma", "max_steps", "return_key", "exploration_type")
+        diff = [k for k in same if getattr(col, k) != getattr(first.collector, k)]
+        if diff or t.cfg.env != first.cfg.env or col.n_envs != first.collector.n_envs:
+            raise ValueError(
+                f"train_population: the runs of seeds {first.seed} and {t.seed} differ in their "
+                f"collection ({diff or 'env'}); a population shares its worlds: the same env "
+                "config and collector settings"
+            )
+    return first.collector
+
+
+def train_population(trainers: Sequence, state_path: str | Path | None = None,
+                     seed: int = 0) -> list[dict[str, Any]]:  # fmt: skip
+    """Trains ``trainers`` (whole-episode runs of one env config, each resumed from its own
+    checkpoint where it has one) as one population; returns each one's :meth:`train` summary.
+
+    ``state_path`` holds the shared worlds' and random streams' state, written whenever the
+    runs write their checkpoints; a population resumes exactly from it and the runs'
+    checkpoints (written at the same updates), and refuses a state file from other updates.
+    """
+    from torchrl_sketch.trainer.builders import make_sketch_env
+
+    col = _check_members(trainers)
+    env = make_sketch_env(trainers[0].cfg, len(trainers) * col.n_envs, seed)
+    pop = PopulationCollector(env, [t.actor for t in trainers], col.frames_per_batch, col.gamma,
+                              col.max_steps, col.return_key, col.exploration_type, seed,
+                              exclude=trainers[0].unread_entries)  # fmt: skip
+    path = None if state_path is None else Path(state_path)
+    if path is not None and path.is_file():
+        state = torch.load(path, weights_only=False)
+        if state["updates"] != [t.updates for t in trainers]:
+            raise CheckpointError(
+                f"population state {str(path)!r} was written at updates {state['updates']}, "
+                f"the runs' checkpoints are at {[t.updates for t in trainers]}: an exact resume "
+                "needs both from the same moment"
+            )
+        pop.load_state_dict(state["population"])
+    elif any(t.updates for t in trainers):
+        raise CheckpointError(
+            f"train_population: runs resumed at updates {[t.updates for t in trainers]} without "
+            f"the population's state file ({state_path!r})"
+        )
+    else:
+        torch.manual_seed(seed)  # the sampling stream the runs share
+    own = [t.collector for t in trainers]
+    runs = [t.begin_training() for t in trainers]
+    for t, m in zip(trainers, pop.members):
+        t.collector = m
+    saved = [t._saved_at for t in trainers]
+    try:
+        active = [s for s, t in enumerate(trainers) if not t.budget_spent()]
+        while active:
+            batches = pop.next_batches(active, [t.env.task_probs for t in trainers])
+            active = [s for s in active
+                      if not trainers[s].train_step(batches[s], runs[s])
+                      and not trainers[s].budget_spent()]  # fmt: skip
+            if path is not None and [t._saved_at for t in trainers] != saved:
+                _save(path, pop, trainers)
+                saved = [t._saved_at for t in trainers]
+        summaries = [t.end_training(r) for t, r in zip(trainers, runs)]
+        if path is not None and [t._saved_at for t in trainers] != saved:
+            _save(path, pop, trainers)
+    finally:
+        for t, c in zip(trainers, own):
+            t.collector = c
+    return summaries
+
+
+def _save(path: Path, pop: PopulationCollector, trainers: Sequence) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    state = {"updates": [t.updates for t in trainers], "seeds": [t.seed for t in trainers],
+             "population": pop.state_dict()}  # fmt: skip
+    torch.save(state, tmp)
+    os.replace(tmp, path)
