@@ -22,6 +22,7 @@ def trim(result: dict, exp: Experiment, arm: str, seed: int, run_dir: Path) -> d
     keys = ("config", "updates", "frames", "episodes", "minutes", "calls", "fps", "best", "final")
     return {"experiment": exp.name, "arm": arm, "seed": seed, "run_dir": str(run_dir),
             **{k: result[k] for k in keys},
+            **({"population": result["population"]} if "population" in result else {}),
             "curve": [{k: r[k] for k in CURVE_KEYS if k in r} for r in result["curve"]]}  # fmt: skip
 
 

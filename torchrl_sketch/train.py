@@ -35,9 +35,12 @@ def format_table(names: list[str], values: list[float]) -> str:
     return "\n".join(lines)
 
 
-def write_result(trainer: Trainer, summary: dict, final: dict, path: Path) -> Path:
+def write_result(trainer: Trainer, summary: dict, final: dict, path: Path,
+                 population: list[int] | None = None) -> Path:  # fmt: skip
     """The run's result file: its config, budget used (env steps, episodes, updates, minutes,
-    the calls it took), the evaluation curve, the best and the final per-task tables."""
+    the calls it took), the evaluation curve, the best and the final per-task tables; for a
+    run trained in a population, the seeds of its population (its minutes are then the
+    population's wall-clock, shared by all its runs)."""
     from omegaconf import OmegaConf
 
     result = {
@@ -46,6 +49,7 @@ def write_result(trainer: Trainer, summary: dict, final: dict, path: Path) -> Pa
         "minutes": trainer.elapsed / 60, "calls": trainer.calls, "fps": summary["fps"],
         "curve": [h for h in trainer.history if not h.get("final")],
         "best": trainer.best(), "final": final,
+        **({} if population is None else {"population": population}),
     }  # fmt: skip
     path.write_text(json.dumps(result, indent=1))
     return path
@@ -93,7 +97,8 @@ def train_together(cfgs: list, run_dirs: list[Path], state_path: Path, seed: int
         summaries = train_population([t for _, t, _ in todo], state_path, seed)
         for (i, trainer, run_dir), summary in zip(todo, summaries):
             final = trainer.finish()
-            write_result(trainer, summary, final, run_dir / "result.json")
+            write_result(trainer, summary, final, run_dir / "result.json",
+                         population=[t.seed for _, t, _ in todo])  # fmt: skip
             done[i] = final["completion"]
             print(f"{run_dir}: completion {final['completion']:.3f} after {summary['episodes']} "
                   f"episodes, {summary['minutes']:.1f} min (the population's)")  # fmt: skip

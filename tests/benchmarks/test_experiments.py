@@ -317,6 +317,7 @@ def test_population_trains_an_arms_seeds_together_and_a_rerun_resumes(tmp_path):
                    for s in (0, 1)]  # fmt: skip
         assert (runs / "modular_population_seeds0-1.pt").is_file()
         assert [r["updates"] for r in results] == [3, 3] and "modular" in line
+        assert [r["population"] for r in results] == [[0, 1], [0, 1]]
         assert results[0]["final"]["per_task"] != results[1]["final"]["per_task"] or (
             results[0]["curve"] != results[1]["curve"]
         )
