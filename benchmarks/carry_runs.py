@@ -1,0 +1,101 @@
+"""Carries unfinished runs from one checkout to the next: their small checkpoints committed.
+
+A sweep's runs live in ``outputs/experiments/<experiment>_<recipe>/`` (ignored by git). A
+run that is still going when a working session ends is lost if the next session starts from
+a fresh checkout. ``save`` copies what an exact resume needs into
+``results/resume/<folder>/``: each unfinished run's ``checkpoint.pt`` (as ``<run>.pt``), the
+populations' state files and the folder's ``manifest.json``; ``restore`` puts them back, and
+the sweep's own command then resumes every run where it stopped.
+
+Usage:
+    python benchmarks/carry_runs.py save outputs/experiments/fig3b_faithful [...] [--max-mb 2]
+    python benchmarks/carry_runs.py restore results/resume/fig3b_faithful [...] [--force]
+
+``save`` refuses a checkpoint larger than ``--max-mb`` (a crafting run's 8.7 MB does not
+belong in git history: finish those runs within a session). ``restore`` leaves a run that
+already has a checkpoint alone unless ``--force``. Save right after the runs wrote their
+checkpoints (a population's state file and its runs' checkpoints must be from one update:
+the resume checks it), or stop the sweep first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESUME = ROOT / "results" / "resume"
+OUTPUTS = ROOT / "outputs" / "experiments"
+
+
+class CarryError(RuntimeError):
+    pass
+
+
+def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path]:
+    """Copies ``runs``' unfinished runs (a checkpoint, no ``result.json``), its population
+    state files and its manifest to ``dest`` (default ``results/resume/<runs.name>``)."""
+    if not (runs / "manifest.json").is_file():
+        raise CarryError(
+            f"{str(runs)!r} is not a sweep folder of experiments.py (no manifest.json)"
+        )
+    todo = [d for d in sorted(runs.iterdir())
+            if (d / "checkpoint.pt").is_file() and not (d / "result.json").is_file()]  # fmt: skip
+    files = [(d / "checkpoint.pt", f"{d.name}.pt") for d in todo]
+    files += [(p, p.name) for p in sorted(runs.glob("*_population_*.pt"))]
+    big = [f"{src} ({src.stat().st_size / 2**20:.1f} MB)" for src, _ in files
+           if src.stat().st_size > max_mb * 2**20]  # fmt: skip
+    if big:
+        raise CarryError(f"larger than --max-mb {max_mb:g}: {', '.join(big)}; nothing copied")
+    dest = RESUME / runs.name if dest is None else dest
+    dest.mkdir(parents=True, exist_ok=True)
+    out = [Path(shutil.copy2(runs / "manifest.json", dest / "manifest.json"))]
+    for src, name in files:
+        out.append(Path(shutil.copy2(src, dest / name)))
+    return out
+
+
+def restore(saved: Path, force: bool = False, dest: Path | None = None) -> list[Path]:
+    """Puts ``saved`` (a ``save`` folder) back into ``dest`` (default
+    ``outputs/experiments/<saved.name>``)."""
+    if not (saved / "manifest.json").is_file():
+        raise CarryError(f"{str(saved)!r} holds no saved runs (no manifest.json)")
+    dest = OUTPUTS / saved.name if dest is None else dest
+    plan = [(saved / "manifest.json", dest / "manifest.json")]
+    for f in sorted(saved.glob("*.pt")):
+        if "_population_" in f.name:
+            plan.append((f, dest / f.name))
+        else:
+            plan.append((f, dest / f.stem / "checkpoint.pt"))
+    there = [str(t) for s, t in plan if t.suffix == ".pt" and t.exists()]
+    if there and not force:
+        raise CarryError(f"already there (--force replaces them): {', '.join(there)}")
+    out = []
+    for src, target in plan:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        out.append(Path(shutil.copy2(src, target)))
+    return out
+
+
+def main(argv: list[str] | None = None) -> list[Path]:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("action", choices=("save", "restore"))
+    p.add_argument("folders", nargs="+", type=Path)
+    p.add_argument("--max-mb", type=float, default=2.0)
+    p.add_argument("--force", action="store_true")
+    args = p.parse_args(argv)
+    out = []
+    try:
+        for folder in args.folders:
+            done = (save(folder, args.max_mb) if args.action == "save"
+                    else restore(folder, args.force))  # fmt: skip
+            print(f"{args.action} {folder}: {len(done)} files")
+            out += done
+    except CarryError as err:
+        raise SystemExit(f"carry_runs.py: error: {err}") from None
+    return out
+
+
+if __name__ == "__main__":
+    main()

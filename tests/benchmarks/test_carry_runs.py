@@ -1,0 +1,51 @@
+"""benchmarks/carry_runs.py: unfinished runs' checkpoints out of a sweep folder and back; big
+checkpoints and overwrites refused."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+from carry_runs import CarryError, restore, save  # noqa: E402
+
+
+def sweep(root: Path) -> Path:
+    runs = root / "runs" / "fig3b_faithful"
+    for name, done in (("modular_seed0", False), ("modular_seed1", True)):
+        (runs / name).mkdir(parents=True)
+        (runs / name / "checkpoint.pt").write_bytes(name.encode() * 10)
+        if done:
+            (runs / name / "result.json").write_text("{}")
+    (runs / "modular_population_seeds0-1.pt").write_bytes(b"state")
+    (runs / "manifest.json").write_text(json.dumps({"experiment": "fig3b"}))
+    return runs
+
+
+def test_save_then_restore_gives_the_unfinished_runs_back(tmp_path):
+    runs = sweep(tmp_path)
+    saved = save(runs, dest=tmp_path / "resume" / runs.name)
+    assert sorted(p.name for p in saved) == ["manifest.json", "modular_population_seeds0-1.pt",
+                                             "modular_seed0.pt"]  # fmt: skip
+    fresh = tmp_path / "fresh"
+    restore(tmp_path / "resume" / runs.name, dest=fresh)
+    assert (fresh / "modular_seed0" / "checkpoint.pt").read_bytes() == b"modular_seed0" * 10
+    assert (fresh / "modular_population_seeds0-1.pt").read_bytes() == b"state"
+    assert not (fresh / "modular_seed1").exists()  # finished: its result file is committed
+    with pytest.raises(CarryError, match="already there"):
+        restore(tmp_path / "resume" / runs.name, dest=fresh)
+    restore(tmp_path / "resume" / runs.name, force=True, dest=fresh)
+
+
+def test_big_checkpoints_and_other_folders_are_refused(tmp_path):
+    runs = sweep(tmp_path)
+    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(b"x" * (3 << 20))
+    with pytest.raises(CarryError, match="larger than --max-mb 2: .*3.0 MB"):
+        save(runs, dest=tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(CarryError, match="no manifest.json"):
+        save(tmp_path, dest=tmp_path / "out")
