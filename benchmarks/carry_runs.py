@@ -33,6 +33,13 @@ class CarryError(RuntimeError):
     pass
 
 
+def _finished(runs: Path, state: Path) -> bool:
+    """Whether every run of the population of ``state`` (``<arm>_population_seeds0-1-2.pt``)
+    has its result file."""
+    arm, _, seeds = state.stem.partition("_population_seeds")
+    return all((runs / f"{arm}_seed{s}" / "result.json").is_file() for s in seeds.split("-"))
+
+
 def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path]:
     """Copies ``runs``' unfinished runs (a checkpoint, no ``result.json``), its population
     state files and its manifest to ``dest`` (default ``results/resume/<runs.name>``)."""
@@ -43,7 +50,8 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
     todo = [d for d in sorted(runs.iterdir())
             if (d / "checkpoint.pt").is_file() and not (d / "result.json").is_file()]  # fmt: skip
     files = [(d / "checkpoint.pt", f"{d.name}.pt") for d in todo]
-    files += [(p, p.name) for p in sorted(runs.glob("*_population_*.pt"))]
+    files += [(p, p.name) for p in sorted(runs.glob("*_population_seeds*.pt"))
+              if not _finished(runs, p)]  # fmt: skip
     big = [f"{src} ({src.stat().st_size / 2**20:.1f} MB)" for src, _ in files
            if src.stat().st_size > max_mb * 2**20]  # fmt: skip
     if big:

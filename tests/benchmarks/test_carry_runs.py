@@ -22,6 +22,9 @@ def sweep(root: Path) -> Path:
         if done:
             (runs / name / "result.json").write_text("{}")
     (runs / "modular_population_seeds0-1.pt").write_bytes(b"state")
+    (runs / "joint_seed0").mkdir()
+    (runs / "joint_seed0" / "result.json").write_text("{}")
+    (runs / "joint_population_seeds0.pt").write_bytes(b"done")  # its runs ended: not carried
     (runs / "manifest.json").write_text(json.dumps({"experiment": "fig3b"}))
     return runs
 
