@@ -152,3 +152,24 @@ def test_population_refuses_what_it_cannot_share(tmp_path):
                          tmp_path / "p.pt")  # fmt: skip
     with pytest.raises(CheckpointError, match="without the population's state file"):
         train_population([_trainer(0, tmp_path / "r0", 4), _trainer(1, None, 4)])
+
+
+def test_a_run_that_ends_first_saves_its_last_update_at_once(tmp_path, monkeypatch):
+    """Runs of one population may end at different updates: the one that ends first writes
+    its final checkpoint then, so every state file written while the others go on matches
+    the checkpoints on disk (a stop at any save resumes)."""
+    import torchrl_sketch.trainer.population as population
+
+    seen, save = [], population._save
+
+    def recording(path, pop, trainers):
+        save(path, pop, trainers)
+        on_disk = [torch.load(tmp_path / f"r{s}" / "checkpoint.pt", weights_only=False)
+                   ["counters"]["updates"] for s in (0, 1)]  # fmt: skip
+        seen.append((torch.load(path, weights_only=False)["updates"], on_disk))
+
+    monkeypatch.setattr(population, "_save", recording)
+    train_population([_trainer(0, tmp_path / "r0", 3), _trainer(1, tmp_path / "r1", 6)],
+                     tmp_path / "p.pt")  # fmt: skip
+    assert seen and all(state == disk for state, disk in seen), seen
+    assert seen[-1][0] == [3, 6]

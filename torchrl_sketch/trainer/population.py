@@ -298,17 +298,34 @@ def train_population(trainers: Sequence, state_path: str | Path | None = None,
     for t, m in zip(trainers, pop.members):
         t.collector = m
     saved = [t._saved_at for t in trainers]
+    summaries: list = [None] * len(trainers)
     try:
-        active = [s for s, t in enumerate(trainers) if not t.budget_spent()]
+        active = []
+        for s, t in enumerate(trainers):
+            if t.budget_spent():  # ended: its last checkpoint now, as the others go on
+                summaries[s] = t.end_training(runs[s])
+            else:
+                active.append(s)
         while active:
             batches = pop.next_batches(active, [t.env.task_probs for t in trainers])
-            active = [s for s in active
-                      if not trainers[s].train_step(batches[s], runs[s])
-                      and not trainers[s].budget_spent()]  # fmt: skip
+            still = []
+            for s in active:
+                t = trainers[s]
+                if t.train_step(batches[s], runs[s]) or t.budget_spent():
+                    summaries[s] = t.end_training(runs[s])  # its final checkpoint
+                else:
+                    still.append(s)
+            active = still
             if path is not None and [t._saved_at for t in trainers] != saved:
+                for t in trainers:  # the state file matches every checkpoint on disk
+                    if (
+                        t.run_dir is not None
+                        and t.cfg.checkpoint.every
+                        and t._saved_at != t.updates
+                    ):
+                        t.save_checkpoint(t.run_dir / "checkpoint.pt")
                 _save(path, pop, trainers)
                 saved = [t._saved_at for t in trainers]
-        summaries = [t.end_training(r) for t, r in zip(trainers, runs)]
         if path is not None and [t._saved_at for t in trainers] != saved:
             _save(path, pop, trainers)
     finally:
