@@ -26,8 +26,8 @@ outside the sweep (``cliff_multitask.py``, say) that job's run: its config must 
 (checked before it is copied in); the sweep then resumes it and counts its calls.
 
 The experiment definitions are in ``experiment_specs.py``, the result files, tables and
-aggregation in ``experiment_results.py`` and the figures in ``experiment_figures.py``; their
-names are importable from here too.
+aggregation in ``experiment_results.py``, the figures in ``experiment_figures.py`` and the
+launchers in ``experiment_launch.py``; their names are importable from here too.
 """
 
 from __future__ import annotations
@@ -42,6 +42,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from experiment_figures import XLABEL, plot_curves, plot_tasks  # noqa: E402, F401
+from experiment_launch import (  # noqa: E402, F401
+    _fresh_hydra,
+    check_checkpoints,
+    job_overrides,
+    launch,
+    launch_population,
+    launcher_overrides,
+    write_arms,
+)
 from experiment_results import (  # noqa: E402, F401
     CURVE_KEYS,
     aggregate,
@@ -148,59 +157,11 @@ def write_manifest(folder: Path, new: dict) -> None:
     path.write_text(json.dumps({**new, "seeds": seeds}, indent=1))
 
 
-def write_arms(exp: Experiment, folder: Path) -> Path:
-    """The config group ``arm``: one file per arm, so one multirun sweeps ``+arm=a,b,...``."""
-    from omegaconf import OmegaConf
-
-    (folder / "arm").mkdir(parents=True, exist_ok=True)
-    for name, arm in exp.arms.items():
-        lines = ["# @package _global_", f"# {exp.name}, arm {name}: written by experiments.py",
-                 "defaults:", *(f"  - override /{g}: {c}" for g, c in arm.groups.items()),
-                 "  - _self_"]  # fmt: skip
-        if arm.values:
-            values = OmegaConf.from_dotlist([f"{k}={v}" for k, v in arm.values.items()])
-            lines.append(OmegaConf.to_yaml(values).rstrip())
-        (folder / "arm" / f"{name}.yaml").write_text("\n".join(lines) + "\n")
-    return folder
-
-
-def job_overrides(exp: Experiment, recipe: str, arms_dir: Path, overrides: list[str]) -> list[str]:
-    return [f"hydra.searchpath=['file://{arms_dir}']", f"env={exp.world}",
-            f"recipe={hydra_recipe(exp, recipe)}", "checkpoint.resume=auto", "logger=csv",
-            "threads=1", *overrides]  # fmt: skip
-
-
 def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path) -> None:
     """Refuses a run folder whose checkpoint was trained with another config than the job
     that would resume it (Hydra would first rewrite the folder's ``.hydra`` files)."""
     jobs = [(a, s, runs / f"{a}_seed{s}" / "checkpoint.pt") for a in exp.arms for s in seeds]
     check_checkpoints(exp, recipe, overrides, [job for job in jobs if job[2].is_file()])
-
-
-def check_checkpoints(exp: Experiment, recipe: str, overrides: list[str],
-                      jobs: list[tuple[str, int, Path]]) -> None:  # fmt: skip
-    """Refuses any ``(arm, seed, checkpoint)`` whose checkpoint was trained with another
-    config than that job of the sweep."""
-    import tempfile
-
-    from hydra import compose, initialize_config_dir
-
-    from torchrl_sketch.train import CONF
-    from torchrl_sketch.trainer.checkpoint import CheckpointError, check_same_config
-    from torchrl_sketch.trainer.config import make_config
-
-    if not jobs:
-        return
-    _fresh_hydra()
-    with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(CONF, version_base="1.3"):
-        arms_dir = write_arms(exp, Path(tmp))
-        for arm, seed, path in jobs:
-            cfg = compose("config", job_overrides(exp, recipe, arms_dir, overrides)
-                          + [f"+arm={arm}", f"seed={seed}"])  # fmt: skip
-            try:
-                check_same_config(path, make_config(cfg))
-            except CheckpointError as err:
-                raise ExperimentError(f"{exp.name}: {err}") from None
 
 
 def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
@@ -243,68 +204,6 @@ def _adoption(text: str) -> tuple[str, int, Path]:
 
 
 # ---------------------------------------------------------------------------- running
-def launcher_overrides(launcher: str, jobs: int | None) -> list[str]:
-    if launcher == "joblib":
-        return ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs or os.cpu_count() or 1}"]
-    if launcher == "slurm":  # conf/hydra/launcher/slurm.yaml
-        return ["hydra/launcher=slurm"] + (
-            [f"hydra.launcher.array_parallelism={jobs}"] if jobs else []
-        )
-    return []  # Hydra's basic launcher: one job after another, in this process
-
-
-def launch(exp: Experiment, recipe: str, seeds, overrides, runs: Path, launcher, jobs) -> None:
-    """``python -m torchrl_sketch.train -m`` over the arms and seeds, hosted in this process."""
-    from torchrl_sketch import train
-
-    arms_dir = write_arms(exp, runs / ".arms")
-    argv = [train.__file__, "--multirun", f"hydra.sweep.dir='{runs}'",
-            "hydra.sweep.subdir=${hydra:runtime.choices.arm}_seed${seed}",
-            *launcher_overrides(launcher, jobs), f"+arm={','.join(exp.arms)}",
-            f"seed={','.join(map(str, seeds))}", *job_overrides(exp, recipe, arms_dir, overrides)]  # fmt: skip
-    saved, sys.argv = sys.argv, argv
-    try:
-        train.main()
-    except SystemExit as err:  # Hydra reports a failed job, then exits
-        if err.code not in (0, None):
-            raise ExperimentError(
-                f"{exp.name}: a job of the sweep in {str(runs)!r} failed (its error is printed "
-                "above); the finished runs are kept: rerun the same command to resume"
-            ) from None
-    finally:
-        sys.argv = saved
-
-
-def launch_population(exp: Experiment, recipe: str, seeds, overrides, runs: Path) -> None:
-    """Each arm's seeds as one population in this process (``train_together``: their worlds
-    stepped as one batch), in the same run folders as the sweep's jobs."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from torchrl_sketch.train import CONF, train_together
-
-    arms_dir = write_arms(exp, runs / ".arms")
-    for arm in exp.arms:
-        _fresh_hydra()
-        with initialize_config_dir(CONF, version_base="1.3"):
-            cfgs = [OmegaConf.to_container(compose("config", job_overrides(
-                exp, recipe, arms_dir, overrides) + [f"+arm={arm}", f"seed={s}"]), resolve=True)
-                for s in seeds]  # fmt: skip
-        state = runs / f"{arm}_population_seeds{'-'.join(map(str, seeds))}.pt"
-        try:
-            train_together(cfgs, [runs / f"{arm}_seed{s}" for s in seeds], state,
-                           seed=104_729 + min(seeds))  # fmt: skip
-        except ValueError as err:  # not a whole-episode recipe, or runs that cannot share
-            raise ExperimentError(f"{exp.name} --population, arm {arm}: {err}") from None
-
-
-def _fresh_hydra() -> None:
-    """Forgets a config composition an earlier sweep's job left in this process."""
-    from hydra.core.global_hydra import GlobalHydra
-
-    GlobalHydra.instance().clear()
-
-
 def _generalize(argv: list[str]) -> None:
     from generalization import main
 
