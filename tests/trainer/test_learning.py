@@ -82,10 +82,12 @@ def _train(cfg, random_below, every_task, min_mean, factor, limit):
 def test_the_joint_baseline_learns_too():
     """One policy over the features and the sketch's encoding learns the length-2 tasks."""
     # one network for four tasks learns them one after another (slower than the modular
-    # agent, as in the paper): the mean, not every task, must have risen in 150 updates
-    collector = {"frames_per_batch": 8192, "max_updates": 150, "max_minutes": 1.6}
+    # agent, as in the paper): the mean, not every task, must have risen. Its mean wavers for
+    # the first 150 updates (seed 0: 0.05, 0.01, 0.03, 0.04, 0.04, 0.05 every 25), then rises
+    # (0.08, 0.12; seeds 1 and 2 at 200: 0.16, 0.09), the random policy's 0.009-0.017
+    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 2.2}
     _train_and_check(learning_cfg(agent={"name": "joint", "first_layer": "sparse"},
-                                  collector=collector), every_task=False, min_mean=0.06)  # fmt: skip
+                                  collector=collector), every_task=False, min_mean=0.07)  # fmt: skip
 
 
 def test_the_q_automaton_learns_too():

@@ -100,6 +100,10 @@ class EpisodeCollector:
       ``"reward"`` (the episode's undiscounted total, as the authors' curriculum sums it) and
       ``"success"`` at its last step where the env writes it.
 
+    ``next_traj`` is the id the next recorded episode gets (ids count up from 0, one per
+    episode, in row order); a driver that shares the rounds among runs (a population) maps them
+    to its runs' own ids, and restores it with its state.
+
     Args:
         env: a batched sketch env (one batch dimension).
         policy: the actor; it reads the env's observation and writes the action keys (and any
@@ -160,7 +164,7 @@ class EpisodeCollector:
         # entries no module reads (the dense observation beside its non-zeros): not stored
         self._drop = [*exclude, *(("next", k) for k in exclude if isinstance(k, str))]
         self.n_envs = n_envs
-        self._next_traj = 0
+        self.next_traj = 0
         self._clear_counts()
         self.episode_ends: TensorDictBase | None = None
 
@@ -252,8 +256,8 @@ class EpisodeCollector:
         reward = data.get(("next", "reward")).reshape(B, T).float()
         returns = discounted_returns(reward, length, self.gamma)
         data.set(self.return_key, returns.unsqueeze(-1))
-        data.set(("collector", "traj_ids"), (self._next_traj + rows)[:, None].expand(B, T))
-        self._next_traj += B
+        data.set(("collector", "traj_ids"), (self.next_traj + rows)[:, None].expand(B, T))
+        self.next_traj += B
         inside = torch.arange(T, device=env.device) < length[:, None]
         keep = inside & ~data.get("force_stop").reshape(B, T)
         # data[keep] as one index for every entry (a mask per entry finds its rows each time)

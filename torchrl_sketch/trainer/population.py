@@ -151,7 +151,7 @@ class PopulationCollector:
             record = torch.zeros(len(self.actors) * n, dtype=torch.bool)
             for s in need:
                 record[s * n : (s + 1) * n] = True
-            base = self.inner._next_traj
+            base = self.inner.next_traj
             kept, summary = self.inner.round(self._tasks(need, probs), record)
             # the kept transitions are in row order: each block's are one slice (a view)
             block = (kept.get(("collector", "traj_ids")).reshape(-1) - base) // n
@@ -185,14 +185,14 @@ class PopulationCollector:
 
     def state_dict(self) -> dict[str, Any]:
         return {"env": self.env.runtime_state(), "rng": self.rng.get_state(),
-                "torch_rng": torch.get_rng_state(), "inner_next_traj": self.inner._next_traj,
+                "torch_rng": torch.get_rng_state(), "inner_next_traj": self.inner.next_traj,
                 "next_traj": [m.next_traj for m in self.members]}  # fmt: skip
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.inner.reset(restore=state["env"])
         self.rng.set_state(state["rng"])
         torch.set_rng_state(state["torch_rng"])
-        self.inner._next_traj = int(state["inner_next_traj"])
+        self.inner.next_traj = int(state["inner_next_traj"])
         for m, t in zip(self.members, state["next_traj"]):
             m.next_traj = int(t)
 
