@@ -29,9 +29,10 @@ def _env(runs: int = 2, seed: int = 0) -> SketchEnv:
     return SketchEnv(CraftEnv(batch_size=[runs * N], seed=seed), max_steps=12)
 
 
-def _actor(env: SketchEnv, seed: int, favourite: int | None = None):
+def _actor(env: SketchEnv, seed: int, favourite: int | None = None, first_layer: str = "dense"):
     torch.manual_seed(seed)
-    actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, hidden=16))
+    actor = make_actor(SketchPolicy(env.symbols, 1024, env.n_actions, hidden=16,
+                                    first_layer=first_layer))  # fmt: skip
     if favourite is not None:  # this run always takes one action (never STOP)
         with torch.no_grad():
             b2 = actor.module[0].stack.b2
@@ -74,9 +75,12 @@ def test_a_run_that_holds_enough_records_nothing_more():
     assert pop.members[1].rounds == 1 and pop.members[1].discarded == N * 12 - 30
 
 
-def test_fused_actor_is_each_runs_actor_on_its_rows():
+@pytest.mark.parametrize("layer", ["dense", "sparse"])
+def test_fused_actor_is_each_runs_actor_on_its_rows(layer):
     env = _env()
-    actors = [_actor(env, 0), _actor(env, 1)]
+    if layer == "sparse":  # the world's non-zeros; the fused stack's heads run per run block
+        env.world.set_emit_index(True)
+    actors = [_actor(env, 0, first_layer=layer), _actor(env, 1, first_layer=layer)]
     td = env.reset()
     with torch.no_grad():
         before = [a.module[0](td[s * N : (s + 1) * N].clone())["logits"] for s, a in
