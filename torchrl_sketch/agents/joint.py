@@ -11,18 +11,16 @@ from __future__ import annotations
 
 from torchrl_sketch.agents import Agent, register_agent
 from torchrl_sketch.agents.modular import (
-    _critic,
     _loss,
+    continuous_agent,
     discrete_critic,
     first_layer_for,
     reads_index,
     require_index,
 )
-from torchrl_sketch.modules.gaussian import ContinuousSketchActor
 from torchrl_sketch.modules.joint import ContinuousJointPolicy, JointPolicy
-from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import make_actor
-from torchrl_sketch.objectives import ContinuousSketchLoss, SketchActorCriticLoss
+from torchrl_sketch.objectives import SketchActorCriticLoss
 
 __all__ = ["build_joint"]
 
@@ -35,17 +33,7 @@ def build_joint(cfg, env) -> Agent:
     n_symbols, max_len = len(env.symbols), int(env.max_sketch_len)
     require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
-        spec = env.full_action_spec["action"]
-        low, high = float(spec.space.low.min()), float(spec.space.high.max())
-        hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
-        policy = ContinuousJointPolicy(
-            n_symbols, max_len, obs_dim, spec.shape[-1], hidden=hidden, stop_bias=a.stop_bias,
-            log_std_init=a.log_std_init, min_std=a.min_std, activation=a.activation,
-            norm=RunningNorm(obs_dim, enabled=a.obs_norm),
-        )  # fmt: skip
-        actor = ContinuousSketchActor(policy, low, high)
-        critic = _critic(a, env, obs_dim, policy.norm, sparse=False)
-        return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
+        return continuous_agent(cfg, env, ContinuousJointPolicy, n_symbols, max_len)
     if not isinstance(a.hidden, int):
         raise ValueError(f"agent.hidden={a.hidden!r}: the discrete joint policy takes an int")
     layer = first_layer_for(a.first_layer, obs_dim)

@@ -98,6 +98,27 @@ def _loss(cls, actor, critic, cfg) -> SketchActorCriticLoss:
     )  # fmt: skip
 
 
+def continuous_agent(cfg, env, policy_class, *leading) -> Agent:
+    """An actor-critic agent over a continuous world (torques and a STOP flag):
+    ``policy_class(*leading, obs_dim, action_dim, ...)`` from ``cfg.agent`` (hidden sizes,
+    STOP bias, action noise, activation, observation statistics) in a
+    :class:`~torchrl_sketch.modules.gaussian.ContinuousSketchActor` within the action
+    bounds, the critic over the same statistics, and the continuous sketch loss."""
+    a = cfg.agent
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    spec = env.full_action_spec["action"]
+    low, high = float(spec.space.low.min()), float(spec.space.high.max())
+    hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
+    policy = policy_class(
+        *leading, obs_dim, spec.shape[-1], hidden=hidden, stop_bias=a.stop_bias,
+        log_std_init=a.log_std_init, min_std=a.min_std, activation=a.activation,
+        norm=RunningNorm(obs_dim, enabled=a.obs_norm),
+    )  # fmt: skip
+    actor = ContinuousSketchActor(policy, low, high)
+    critic = _critic(a, env, obs_dim, policy.norm, sparse=False)
+    return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
+
+
 @register_agent("modular", reads_index=reads_index)
 def build_modular(cfg, env) -> Agent:
     """The modular agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
@@ -105,17 +126,7 @@ def build_modular(cfg, env) -> Agent:
     obs_dim = env.observation_spec["observation"].shape[-1]
     require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
-        spec = env.full_action_spec["action"]
-        low, high = float(spec.space.low.min()), float(spec.space.high.max())
-        hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
-        policy = ContinuousSketchPolicy(
-            env.symbols, obs_dim, spec.shape[-1], hidden=hidden, stop_bias=a.stop_bias,
-            log_std_init=a.log_std_init, min_std=a.min_std, activation=a.activation,
-            norm=RunningNorm(obs_dim, enabled=a.obs_norm),
-        )  # fmt: skip
-        actor = ContinuousSketchActor(policy, low, high)
-        critic = _critic(a, env, obs_dim, policy.norm, sparse=False)
-        return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
+        return continuous_agent(cfg, env, ContinuousSketchPolicy, env.symbols)
     if not isinstance(a.hidden, int):
         raise ValueError(f"agent.hidden={a.hidden!r}: the discrete subpolicies take an int")
     layer = first_layer_for(a.first_layer, obs_dim)
