@@ -8,7 +8,9 @@ adapt to the held-out tasks without their sketches: the modular agent by a high-
 over its frozen subpolicies (``agent=adapt``), the option-critic by new option values over its
 frozen options, the Independent baseline by learning them from scratch on the same budget. Cells an agent does not have are the paper's "—", with the reason.
 Writes ``results/generalization/<agent>_seed<k>.json``, the adaptation curves as a PNG, and
-prints the table with mean and spread over seeds.
+prints the table with mean and spread over seeds. The full budget is 30M env steps of training and
+10M of adaptation, or with ``--recipe faithful`` the authors' 3M training episodes and 500k of
+adaptation (``EPISODE_BUDGETS``).
 
 Usage:
     python benchmarks/generalization.py [--agents modular,joint,independent,option_critic] [--seeds 0,1,2]
@@ -41,6 +43,26 @@ BUDGETS = {
     "full": {"train": 30_000_000, "adapt": 10_000_000, "episodes": 500, "every": 25},
     "smoke": {"train": 300_000, "adapt": 100_000, "episodes": 50, "every": 2},
 }
+# the full budget of a recipe that counts episodes, as the authors' code does
+# (jacobandreas/psketch): their multitask runs train 3M episodes before the held-out tasks are
+# evaluated; their adaptation runs went on until stopped (the modular one's log: 470k episodes,
+# level from about 110k), so adaptation here gets 500k; evaluations every 500 updates
+EPISODE_BUDGETS = {"faithful": {"train": 3_000_000, "adapt": 500_000, "every": 500}}
+
+
+def phase_bounds(budget: str, recipe: str, phase: str) -> list[str]:
+    """The stop overrides of one phase (``"train"`` or ``"adapt"``): env steps, or episodes
+    where the recipe counts them (the full budget of ``EPISODE_BUDGETS``); with the
+    periodic evaluation's period where the episode budget sets one."""
+    if budget == "full" and recipe in EPISODE_BUDGETS:
+        b = EPISODE_BUDGETS[recipe]
+        return [f"collector.max_episodes={b[phase]}", "collector.max_frames=null",
+                f"eval.every={b['every']}"]  # fmt: skip
+    b = BUDGETS[budget]
+    bounds = [f"collector.max_frames={b[phase]}", "collector.max_episodes=null"]
+    return bounds + ([f"eval.every={b['every']}"] if phase == "adapt" else [])
+
+
 # the agent that adapts: a high-level policy over the modular run's subpolicies; new option
 # values over the option-critic run's frozen options; Independent learns from scratch
 ADAPTS = {"modular": "adapt", "option_critic": "option_critic", "independent": "independent"}
@@ -70,17 +92,17 @@ def _compose(overrides: list[str]) -> dict:
 
 def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     """One agent and seed: the three cells, their env steps and minutes."""
-    common = [f"seed={seed}", "logger=csv", "collector.max_episodes=null",
-              "collector.max_minutes=null", "eval.target_completion=null",
-              *AGENT_OVERRIDES.get(agent, []), *args.overrides]  # fmt: skip
+    common = [f"seed={seed}", "logger=csv", "collector.max_minutes=null",
+              "eval.target_completion=null", *AGENT_OVERRIDES.get(agent, []), *args.overrides]  # fmt: skip
     train_cfg = _compose([f"recipe={args.recipe}", f"agent={agent}", f"env.holdout={args.holdout}",
-                          f"collector.max_frames={budget['train']}", "checkpoint.every=100",
-                          *common])  # fmt: skip
+                          *phase_bounds(args.budget, args.recipe, "train"),
+                          "checkpoint.every=100", *common])  # fmt: skip
     row: dict = {"agent": agent, "seed": seed, "holdout": None}
     run_dir = out / f"{agent}_seed{seed}"
     if args.checkpoint:
         train_cfg["checkpoint"]["resume"] = args.checkpoint
         train_cfg["collector"]["max_frames"] = 0  # evaluate the checkpoint as it is
+        train_cfg["collector"]["max_episodes"] = None
     start = time.perf_counter()
     trainer = Trainer(train_cfg, run_dir=run_dir / "train", progress=True)
     trainer.train()
@@ -108,8 +130,8 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     _, held_tables = split_tasks(trainer.cfg, trainer.env.world.rules.sketches)
     tasks = "[" + ",".join(f"'{t}'" for t in held_tables) + "]"
     adapt_cfg = _compose([f"recipe={args.recipe}", f"agent={ADAPTS[agent]}", f"env.tasks={tasks}",
-                          f"collector.max_frames={budget['adapt']}", "checkpoint.every=0",
-                          f"eval.every={budget['every']}", *extra, *common])  # fmt: skip
+                          *phase_bounds(args.budget, args.recipe, "adapt"),
+                          "checkpoint.every=0", *extra, *common])  # fmt: skip
     start = time.perf_counter()
     adapter = Trainer(adapt_cfg, run_dir=run_dir / "adapt", progress=True)
     adapter.train()

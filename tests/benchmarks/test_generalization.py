@@ -40,3 +40,24 @@ def test_the_pipeline_fills_the_cells_each_agent_has(tmp_path, capsys):
     saved = json.loads((tmp_path / "res" / "modular_seed0.json").read_text())
     assert saved["multitask"] == m["multitask"] and len(saved["multitask_per_task"]) == 8
     assert (tmp_path / "out" / "modular_seed0" / "adaptation_curve.png").stat().st_size > 0
+
+
+def test_the_faithful_full_budget_counts_the_authors_episodes():
+    """With the faithful recipe the full budget is the authors' 3M training episodes (and 500k
+    of adaptation), evaluated every 500 updates; the improved recipe keeps its env steps."""
+    from generalization import phase_bounds
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_sketch.train import CONF
+
+    assert phase_bounds("full", "faithful", "train") == [
+        "collector.max_episodes=3000000", "collector.max_frames=null", "eval.every=500"]  # fmt: skip
+    assert phase_bounds("full", "faithful", "adapt")[0] == "collector.max_episodes=500000"
+    assert phase_bounds("full", "fast", "train") == [
+        "collector.max_frames=30000000", "collector.max_episodes=null"]  # fmt: skip
+    assert phase_bounds("full", "fast", "adapt")[-1] == "eval.every=25"
+    assert phase_bounds("smoke", "faithful", "train")[0] == "collector.max_frames=300000"
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):  # the overrides compose
+        cfg = compose("config", ["recipe=faithful", "agent=modular",
+                                 *phase_bounds("full", "faithful", "train")])  # fmt: skip
+    assert cfg.collector.max_episodes == 3_000_000 and cfg.collector.max_frames is None
