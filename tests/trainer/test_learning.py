@@ -48,6 +48,9 @@ def learning_cfg(**over):
     return {**cfg, **over}
 
 
+# The time caps are safety nets, not the bars: the updates bound each run. Under `make test`'s
+# two workers the longest of these (Joint, the option-critic, the Q automaton) took 67-87 s, and
+# 101-116 s beside two training jobs (the option-critic's 101 s past its old 96 s cap).
 def _train_and_check(
     cfg,
     random_below: float = 0.05,
@@ -85,7 +88,7 @@ def test_the_joint_baseline_learns_too():
     # agent, as in the paper): the mean, not every task, must have risen. Its mean wavers for
     # the first 150 updates (seed 0: 0.05, 0.01, 0.03, 0.04, 0.04, 0.05 every 25), then rises
     # (0.08, 0.12; seeds 1 and 2 at 200: 0.16, 0.09), the random policy's 0.009-0.017
-    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 2.2}
+    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 3.0}
     _train_and_check(learning_cfg(agent={"name": "joint", "first_layer": "sparse"},
                                   collector=collector), every_task=False, min_mean=0.07)  # fmt: skip
 
@@ -96,7 +99,7 @@ def test_the_q_automaton_learns_too():
     # same class: the time cap is the updates' bound's safety net, not the bar
     # 80 updates are a small budget for it: seed 1 reaches 0.22 (0.17 with TorchRL's collector
     # at seed 0), while seed 0 with the step collector's random numbers stays at 0.01
-    collector = {"frames_per_batch": 8192, "max_updates": 80, "max_minutes": 2.6}
+    collector = {"frames_per_batch": 8192, "max_updates": 80, "max_minutes": 3.5}
     cfg = learning_cfg(agent={"name": "q_automaton", "first_layer": "sparse", "eps_frames": 300_000},
                        optim={"name": "adam", "lr": 1e-3}, collector=collector, seed=1)  # fmt: skip
     _train_and_check(cfg)  # the untrained greedy policy (eval epsilon 0.05) finishes nothing
@@ -105,7 +108,7 @@ def test_the_q_automaton_learns_too():
 def test_the_option_critic_learns_too():
     """Options without sketches: a random walk of 100 steps already finishes a tenth of these
     episodes (no STOP ends them early), so the bar is relative to it."""
-    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 1.6}
+    collector = {"frames_per_batch": 8192, "max_updates": 200, "max_minutes": 3.0}
     cfg = learning_cfg(agent={"name": "option_critic", "first_layer": "sparse"},
                        loss={"epochs": 1, "critic_coef": 0.5, "normalize_advantage": True},
                        collector=collector)  # fmt: skip
