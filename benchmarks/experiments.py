@@ -212,9 +212,9 @@ def _generalize(argv: list[str]) -> None:
 
 
 def run_table1(recipe: str, seeds, overrides, budget: str, results: Path, runs: Path,
-               launcher: str, jobs: int | None) -> None:  # fmt: skip
+               launcher: str, jobs: int | None, agents=TABLE1_AGENTS) -> None:  # fmt: skip
     """``generalization.py`` per agent and seed without a result file yet (a rerun resumes)."""
-    todo = [(a, s) for a in TABLE1_AGENTS for s in seeds
+    todo = [(a, s) for a in agents for s in seeds
             if not (results / f"{a}_seed{s}.json").is_file()]  # fmt: skip
     argvs = [["--agents", a, "--seeds", str(s), "--recipe", recipe, "--out", str(runs),
               "--results", str(results), *TABLE1_BUDGETS[budget], "threads=1", *overrides]
@@ -256,13 +256,13 @@ def folders(args, exp: Experiment, recipe: str) -> tuple[Path, Path, Path]:
 def run(args, exp: Experiment) -> str:
     recipe, budget = args.recipe, args.budget
     hydra_recipe(exp, recipe)
-    unknown = [a for a in args.arms or () if a not in exp.arms]
-    if unknown or (args.arms and exp.name == "table1"):
+    arms = TABLE1_AGENTS if exp.name == "table1" else tuple(exp.arms)  # table1: its agents
+    unknown = [a for a in args.arms or () if a not in arms]
+    if unknown:
         raise ExperimentError(
-            f"--arms {','.join(args.arms)}: {exp.name} has no arms to choose" if not exp.arms
-            else f"--arms {','.join(args.arms)}: {exp.name} has no arm {unknown}; its arms: "
-            f"{', '.join(exp.arms)}"
-        )  # fmt: skip
+            f"--arms {','.join(args.arms)}: {exp.name} has no arm {unknown}; its arms: "
+            f"{', '.join(arms)}"
+        )
     if args.population and exp.name == "table1":
         raise ExperimentError("--population: table1's runs are generalization.py's, not jobs")
     results, runs, figures = folders(args, exp, recipe)
@@ -280,7 +280,8 @@ def run(args, exp: Experiment) -> str:
         seeds = args.seeds or json.loads((results / "manifest.json").read_text())["seeds"]
     else:
         seeds = manifest["seeds"]
-        chosen = replace(exp, arms={k: exp.arms[k] for k in args.arms or exp.arms})
+        chosen = replace(exp, arms={k: exp.arms[k] for k in args.arms or exp.arms
+                                    if k in exp.arms})  # fmt: skip
         if exp.name != "table1":
             check_runs(chosen, recipe, seeds, all_overrides, runs)
         if args.adopt:
@@ -290,7 +291,9 @@ def run(args, exp: Experiment) -> str:
         for folder in (results, runs):
             write_manifest(folder, manifest)
         if exp.name == "table1":
-            run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs)
+            agents = tuple(args.arms or TABLE1_AGENTS)
+            run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs,
+                       agents)  # fmt: skip
         elif args.population:
             launch_population(chosen, recipe, seeds, all_overrides, runs)
         else:

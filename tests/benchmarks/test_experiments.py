@@ -145,6 +145,21 @@ def test_a_rerun_of_table1_aggregates_its_result_files_again(smoke, tmp_path):
         main(["table1", *SMOKE, "--root", str(root), "env.n_envs=8"])
 
 
+def test_table1_arms_runs_only_the_named_agents(tmp_path, monkeypatch):
+    import experiments
+
+    ran = []
+    monkeypatch.setattr(experiments, "_generalize", lambda argv: ran.append(argv))
+    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a: "aggregated")
+    main(["table1", *SMOKE, "--jobs", "1", "--seeds", "0,1", "--arms", "joint,option_critic",
+          "--root", str(tmp_path)])  # fmt: skip
+    chosen = [(a[a.index("--agents") + 1], a[a.index("--seeds") + 1]) for a in ran]
+    assert chosen == [("joint", "0"), ("joint", "1"), ("option_critic", "0"),
+                      ("option_critic", "1")]  # fmt: skip
+    manifest = read(tmp_path / "results" / "table1_fast" / "manifest.json")
+    assert manifest["experiment"] == "table1" and manifest["seeds"] == [0, 1]
+
+
 def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     root = copy_of(smoke, tmp_path, "fig4c")
     results, runs = root / "results" / "fig4c_fast", root / "runs" / "fig4c_fast"
@@ -251,7 +266,11 @@ def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):
             ["fig3c", "--arms", "joint,q_automaton"],
             r"fig3c has no arm \['q_automaton'\]; its arms: modular, independent, joint",
         ),
-        (["table1", "--arms", "joint"], "table1 has no arms to choose"),
+        (
+            ["table1", "--arms", "joint,q_automaton"],
+            r"table1 has no arm \['q_automaton'\]; its arms: modular, joint, independent, "
+            "option_critic",
+        ),
     ],
 )
 def test_bad_input_fails_before_writing(tmp_path, argv, message):
