@@ -14,7 +14,7 @@ from torchrl_sketch import evaluate as cli
 from torchrl_sketch.train import CONF
 from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.config import ConfigError
-from torchrl_sketch.trainer.logging import curve_data, flat_config
+from torchrl_sketch.trainer.logging import curve_data, flat_config, log_scalars
 
 
 def small_cfg(**over):
@@ -111,6 +111,9 @@ def test_wandb_logs_the_full_config_and_finishes_cleanly(tmp_path, monkeypatch):
     logged = dict(t.logger.experiment.config)
     assert logged["loss"]["gamma"] == t.cfg.loss.gamma and logged["seed"] == 5
     assert logged["env"]["n_envs"] == 8 and logged["eval"]["episodes_per_task"] == 2
+    summary = dict(t.logger.experiment.summary)  # the update's scalars, in one history row
+    assert summary["train/episodes"] == t.episodes and summary["train/step"] == t.frames
+    assert {"train/fps", "train/loss_actor"} <= summary.keys()
     t.finish()
     assert wandb.run is None and t.logger is None  # finished, not abandoned
     (run,) = list((tmp_path / "wandb").glob("offline-run-*"))
@@ -118,6 +121,19 @@ def test_wandb_logs_the_full_config_and_finishes_cleanly(tmp_path, monkeypatch):
     log = (tmp_path / "wandb" / "debug.log").read_text()
     assert "finishing run" in log and "got exitcode: 0" in log
     assert "abandon" not in log.lower() and "error" not in log.lower()
+
+
+def test_an_updates_scalars_go_to_the_logger_in_one_call():
+    calls = []
+
+    class Recorder:
+        def log_metrics(self, metrics, step=None):
+            calls.append((dict(metrics), step))
+
+    log_scalars(Recorder(), {"train/a": torch.tensor(1.5), "train/b": 2}, step=7)
+    assert calls == [({"train/a": 1.5, "train/b": 2.0}, 7)]
+    log_scalars(None, {"train/a": 1.0}, step=8)  # no logger: nothing
+    assert len(calls) == 1
 
 
 def test_csv_logger_writes_the_config_and_final_table(tmp_path):
