@@ -65,6 +65,28 @@ def test_tf_rmsprop_follows_tf1s_formula_and_not_torchs(momentum):
     assert ((q.detach() - p0).abs() > 2 * tf_step).all()
 
 
+def test_tf_rmsprop_compiled_pass_rounds_as_torchs_ops(monkeypatch):
+    # the one-pass mean-square update (numba) against the tensor expression it replaced
+    from torchrl_sketch import optim
+
+    if not optim.HAVE_NUMBA:
+        pytest.skip("the compiled pass needs numba")
+    gen = torch.Generator().manual_seed(3)
+    p0 = torch.randn(200_000, generator=gen) * 0.1
+    gs = [torch.randn(200_000, generator=gen) * torch.rand(200_000, generator=gen) ** 4
+          for _ in range(4)]  # fmt: skip
+    out = []
+    for fused in (True, False):
+        monkeypatch.setattr(optim, "_fusable", lambda g, ms, f=fused: f)
+        p = nn.Parameter(p0.clone())
+        opt = TFRMSprop([p], lr=0.01, decay=0.9)
+        for g in gs:
+            p.grad = g.clone()
+            opt.step()
+        out.append((p.detach().clone(), opt.state[p]["ms"].clone()))
+    assert torch.equal(out[0][0], out[1][0]) and torch.equal(out[0][1], out[1][1])
+
+
 def test_tf_rmsprop_resumes_exactly_from_its_state_dict():
     gs = grads(4)
     a = nn.Parameter(torch.zeros(3, 4))

@@ -117,3 +117,37 @@ def test_narrow_indices_give_the_same_rows_and_other_dtypes_are_refused():
         table.grad = None
     with pytest.raises(ValueError, match="dtype torch.float32: expected one of"):
         embedding_sum(index.float(), value, table, sym * 50, bias, sym)
+
+
+def _torch_sparse_dot(index, value, weight, offset):
+    # the index_add_ form the compiled sparse_dot replaced: the sums it must equal, bit for bit
+    n, w = index.shape
+    index = index.long() + offset.reshape(-1, 1)
+    rows = torch.arange(n)[:, None].expand(n, w)
+    keep = value != 0
+    return sparse._SparseDot.apply(weight, index[keep], rows[keep], value[keep], n)
+
+
+def test_sparse_dot_equals_index_add_bit_for_bit():
+    index, value, sym, table, _, grad = _batch(n=900, d=64)
+    weight = table.detach()[:, 0].contiguous().requires_grad_()  # one value function per symbol
+    w2 = weight.detach().clone().requires_grad_()
+    for narrow in (index, index.to(torch.int16)):
+        out = sparse.sparse_dot(narrow, value, weight, sym * 64)
+        ref = _torch_sparse_dot(index, value, w2, sym * 64)
+        assert torch.equal(out, ref)
+        (g1,) = torch.autograd.grad(out, weight, grad[:, 0])
+        (g2,) = torch.autograd.grad(ref, w2, grad[:, 0])
+        assert torch.equal(g1, g2)
+    with torch.no_grad():  # the no-grad path reads the padding too: it adds exactly nothing
+        assert torch.equal(sparse.sparse_dot(index, value, weight, sym * 64), ref.detach())
+
+
+def test_sparse_dot_refuses_entries_outside_the_weight():
+    index, value, sym, table, _, _ = _batch(n=50, d=64)
+    weight = table.detach()[:, 0].contiguous()
+    row = int((value != 0).any(1).nonzero()[0, 0])
+    offset = sym * 64
+    offset[row] = weight.shape[0]  # every entry of this row past the end
+    with pytest.raises(IndexError, match=rf"row {row}: observation_index \+ offset reads"):
+        sparse.sparse_dot(index, value, weight, offset)
