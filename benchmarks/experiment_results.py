@@ -226,10 +226,14 @@ def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path) -> str
     frame = pd.DataFrame(long)
     frame.to_csv(results / "table1.csv", index=False)
     lines = [f"Table 1 (crafting world, recipe {recipe}, {budget} budget): mean ± sd over seeds "
-             "[95% stratified bootstrap CI], the paper's value in brackets.", "",
-             "| agent | multitask | 0-shot | adaptation | seeds | env steps (train / adapt) |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+             "[95% stratified bootstrap CI], the paper's value in brackets; multitask also the "
+             "authors' way (the training episodes' success over the curriculum's last window).",
+             "", "| agent | multitask | multitask, the authors' way | 0-shot | adaptation | seeds "
+             "| env steps (train / adapt) |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for a, rs in rows.items():
+        authors = [r["multitask_authors"] for r in rs if "multitask_authors" in r]
+        authors_cell = ("not recorded" if len(authors) < len(rs) else f"{np.mean(authors):.2f}"
+                        + (f" ± {np.std(authors, ddof=1):.2f}" if len(authors) > 1 else ""))  # fmt: skip
         cells = []
         for i, c in enumerate(cols):
             r = frame[(frame.agent == a) & (frame.column == c)]
@@ -237,6 +241,7 @@ def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path) -> str
             cells.append(f"— ({paper})" if r.empty else
                          f"{r['mean'].iloc[0]:.2f} ± {r['sd'].iloc[0]:.2f} [{r.ci_low.iloc[0]:.2f}, "
                          f"{r.ci_high.iloc[0]:.2f}] ({paper})")  # fmt: skip
+        cells.insert(1, authors_cell)
         adapt = f"{rs[0]['adapt']['frames']:,}" if "adapt" in rs[0] else "—"
         lines.append(f"| {a} | {' | '.join(cells)} | {len(rs)} | {rs[0]['train']['frames']:,} / "
                      f"{adapt} |")  # fmt: skip

@@ -103,12 +103,18 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
         train_cfg["checkpoint"]["resume"] = args.checkpoint
         train_cfg["collector"]["max_frames"] = 0  # evaluate the checkpoint as it is
         train_cfg["collector"]["max_episodes"] = None
+    else:  # a rerun continues the training phase from its last checkpoint
+        train_cfg["checkpoint"]["resume"] = "auto"
     start = time.perf_counter()
     trainer = Trainer(train_cfg, run_dir=run_dir / "train", progress=True)
     trainer.train()
     row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes,
                     "minutes": (time.perf_counter() - start) / 60}  # fmt: skip
     row["holdout"] = list(trainer.holdout)
+    # the authors' measure beside ours: the training episodes' success over the last window
+    authors = trainer.training_success()
+    row["multitask_authors"] = authors["train_completion"]
+    row["multitask_authors_per_task"] = authors["train_per_task"]
     env = make_sketch_env(trainer.cfg, 1000, seed + 12345, evaluation=True)
     per_task = evaluate(env, trainer.eval_actor, budget["episodes"], mode=trainer.cfg.eval.mode)
     row["multitask"] = float(per_task.mean())

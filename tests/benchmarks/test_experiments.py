@@ -128,6 +128,8 @@ def test_table1_has_every_agent_and_the_papers_values(smoke):
     rows = [r for r in table.splitlines() if r.startswith("| ") and "agent" not in r]
     assert [r.split(" | ")[0][2:] for r in rows] == list(TABLE1_AGENTS)
     assert "(0.89)" in rows[0] and "(0.77)" in rows[0] and "(0.76)" in rows[0]
+    authors = read(results / "modular_seed0.json")["multitask_authors"]
+    assert rows[0].split(" | ")[2] == f"{authors:.2f}"  # the authors' way, beside ours
     assert "option_critic zero-shot: — (it never reads a sketch)" in table
     long = pd.read_csv(results / "table1.csv")
     assert set(long[long.agent == "modular"].column) == {"multitask", "zero-shot", "adaptation"}

@@ -39,7 +39,36 @@ def test_the_pipeline_fills_the_cells_each_agent_has(tmp_path, capsys):
     assert "independent zero-shot: — (a policy per task" in "\n".join(out)
     saved = json.loads((tmp_path / "res" / "modular_seed0.json").read_text())
     assert saved["multitask"] == m["multitask"] and len(saved["multitask_per_task"]) == 8
+    # the authors' measure beside ours: the training episodes' success per training task
+    assert set(saved["multitask_authors_per_task"]) == set(saved["multitask_per_task"])
+    assert 0.0 <= saved["multitask_authors"] <= 1.0
     assert (tmp_path / "out" / "modular_seed0" / "adaptation_curve.png").stat().st_size > 0
+
+
+def test_a_rerun_continues_the_training_phase_from_its_checkpoint(tmp_path, monkeypatch):
+    from generalization import main
+
+    from torchrl_sketch.trainer import Trainer
+
+    loaded, load = [], Trainer.load_checkpoint
+
+    def recording(self, path, *args, **kwargs):
+        loaded.append(Path(path))
+        return load(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(Trainer, "load_checkpoint", recording)
+    argv = ["--budget", "smoke", "--agents", "modular", "--out", str(tmp_path / "out"),
+            "--results", str(tmp_path / "res"), *TINY, "collector.max_frames=320"]  # fmt: skip
+    threads = torch.get_num_threads()
+    try:
+        first = main(argv)["modular"][0]
+        assert not loaded
+        (tmp_path / "res" / "modular_seed0.json").unlink()  # as if stopped before the end
+        second = main([*argv[:-1], "collector.max_frames=640"])["modular"][0]  # a longer budget
+    finally:
+        torch.set_num_threads(threads)
+    assert tmp_path / "out" / "modular_seed0" / "train" / "checkpoint.pt" in loaded
+    assert first["train"]["frames"] == 320 and second["train"]["frames"] == 640
 
 
 def test_the_faithful_full_budget_counts_the_authors_episodes():
