@@ -212,12 +212,18 @@ def _generalize(argv: list[str]) -> None:
 
 
 def run_table1(recipe: str, seeds, overrides, budget: str, results: Path, runs: Path,
-               launcher: str, jobs: int | None, agents=TABLE1_AGENTS) -> None:  # fmt: skip
-    """``generalization.py`` per agent and seed without a result file yet (a rerun resumes)."""
-    todo = [(a, s) for a in agents for s in seeds
+               launcher: str, jobs: int | None, agents=TABLE1_AGENTS,
+               population: bool = False) -> None:  # fmt: skip
+    """``generalization.py`` per agent and seed without a result file yet (a rerun resumes);
+    with ``population``, per agent: its seeds' training phases as one population."""
+    todo = [(a, str(s)) for a in agents for s in seeds
             if not (results / f"{a}_seed{s}.json").is_file()]  # fmt: skip
-    argvs = [["--agents", a, "--seeds", str(s), "--recipe", recipe, "--out", str(runs),
-              "--results", str(results), *TABLE1_BUDGETS[budget], "threads=1", *overrides]
+    if population:
+        todo = [(a, ",".join(s for b, s in todo if b == a)) for a in agents
+                if any(b == a for b, _ in todo)]  # fmt: skip
+    argvs = [["--agents", a, "--seeds", s, "--recipe", recipe, "--out", str(runs),
+              "--results", str(results), *TABLE1_BUDGETS[budget], "threads=1",
+              *(["--population"] if population else []), *overrides]
              for a, s in todo]  # fmt: skip
     if launcher == "slurm":
         raise ExperimentError(
@@ -263,8 +269,6 @@ def run(args, exp: Experiment) -> str:
             f"--arms {','.join(args.arms)}: {exp.name} has no arm {unknown}; its arms: "
             f"{', '.join(arms)}"
         )
-    if args.population and exp.name == "table1":
-        raise ExperimentError("--population: table1's runs are generalization.py's, not jobs")
     results, runs, figures = folders(args, exp, recipe)
     overrides = list(args.overrides)
     check_overrides(exp, overrides)
@@ -293,7 +297,7 @@ def run(args, exp: Experiment) -> str:
         if exp.name == "table1":
             agents = tuple(args.arms or TABLE1_AGENTS)
             run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs,
-                       agents)  # fmt: skip
+                       agents, args.population)  # fmt: skip
         elif args.population:
             launch_population(chosen, recipe, seeds, all_overrides, runs)
         else:

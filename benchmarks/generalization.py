@@ -14,7 +14,12 @@ adaptation (``EPISODE_BUDGETS``).
 
 Usage:
     python benchmarks/generalization.py [--agents modular,joint,independent,option_critic] [--seeds 0,1,2]
-        [--budget smoke|full] [--checkpoint PATH] [--table-only] [--readme] [overrides ...]
+        [--budget smoke|full] [--checkpoint PATH] [--population] [--table-only] [--readme]
+        [overrides ...]
+
+``--population`` trains each agent's seeds as one population (``recipe=faithful``: their worlds
+stepped as one batch, 1.4-1.8x the episodes per CPU second of separate runs); each seed's
+evaluations and adaptation then run on their own.
 
 The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
 """
@@ -90,26 +95,78 @@ def _compose(overrides: list[str]) -> dict:
     return OmegaConf.to_container(cfg, resolve=True)
 
 
+def _common(agent: str, seed: int, args) -> list[str]:
+    return [f"seed={seed}", "logger=csv", "collector.max_minutes=null",
+            "eval.target_completion=null", *AGENT_OVERRIDES.get(agent, []), *args.overrides]  # fmt: skip
+
+
+def train_config(agent: str, seed: int, args) -> dict:
+    """The training phase's config: the split's training tasks, resumed from its last
+    checkpoint (a rerun continues it), or ``--checkpoint`` evaluated as it is."""
+    cfg = _compose([f"recipe={args.recipe}", f"agent={agent}", f"env.holdout={args.holdout}",
+                    *phase_bounds(args.budget, args.recipe, "train"), "checkpoint.every=100",
+                    *_common(agent, seed, args)])  # fmt: skip
+    if args.checkpoint:
+        cfg["checkpoint"]["resume"] = args.checkpoint
+        cfg["collector"]["max_frames"] = 0  # evaluate the checkpoint as it is
+        cfg["collector"]["max_episodes"] = None
+    else:
+        cfg["checkpoint"]["resume"] = "auto"
+    return cfg
+
+
 def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
     """One agent and seed: the three cells, their env steps and minutes."""
-    common = [f"seed={seed}", "logger=csv", "collector.max_minutes=null",
-              "eval.target_completion=null", *AGENT_OVERRIDES.get(agent, []), *args.overrides]  # fmt: skip
-    train_cfg = _compose([f"recipe={args.recipe}", f"agent={agent}", f"env.holdout={args.holdout}",
-                          *phase_bounds(args.budget, args.recipe, "train"),
-                          "checkpoint.every=100", *common])  # fmt: skip
-    row: dict = {"agent": agent, "seed": seed, "holdout": None}
-    run_dir = out / f"{agent}_seed{seed}"
-    if args.checkpoint:
-        train_cfg["checkpoint"]["resume"] = args.checkpoint
-        train_cfg["collector"]["max_frames"] = 0  # evaluate the checkpoint as it is
-        train_cfg["collector"]["max_episodes"] = None
-    else:  # a rerun continues the training phase from its last checkpoint
-        train_cfg["checkpoint"]["resume"] = "auto"
     start = time.perf_counter()
-    trainer = Trainer(train_cfg, run_dir=run_dir / "train", progress=True)
+    trainer = Trainer(train_config(agent, seed, args), run_dir=out / f"{agent}_seed{seed}" / "train",
+                      progress=True)  # fmt: skip
     trainer.train()
-    row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes,
-                    "minutes": (time.perf_counter() - start) / 60}  # fmt: skip
+    return after_training(agent, seed, trainer, (time.perf_counter() - start) / 60, budget, args,
+                          out)  # fmt: skip
+
+
+def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path) -> list[dict]:
+    """The training phases of ``seeds`` as one population (their worlds stepped as one batch,
+    :func:`~torchrl_sketch.trainer.population.train_population`: whole-episode recipes only),
+    resumable from the runs' checkpoints and the population's state file beside them; then
+    each seed's evaluations and adaptation on its own. Returns one row per seed."""
+    from torchrl_sketch.trainer.population import train_population
+
+    if args.checkpoint:
+        raise SystemExit("--population trains its runs; --checkpoint evaluates one: not both")
+    start = time.perf_counter()
+    trainers = [Trainer(train_config(agent, s, args), run_dir=out / f"{agent}_seed{s}" / "train",
+                        progress=i == 0) for i, s in enumerate(seeds)]  # fmt: skip
+    state = out / f"{agent}_population_seeds{'-'.join(map(str, seeds))}.pt"
+    # which population each run trained in (an interrupted evaluation's rerun has fewer seeds)
+    members = [out / f"{agent}_seed{s}" / "train" / "population.json" for s in seeds]
+    if all(t.budget_spent() for t in trainers):  # trained before the evaluations stopped
+        for t in trainers:
+            t.train()  # a call that ends at once, as a rerun of a single run does
+    else:
+        try:
+            train_population(trainers, state, seed=104_729 + min(seeds))
+        except ValueError as err:  # not a whole-episode recipe, or runs that cannot share
+            raise SystemExit(f"--population, {agent}: {err}") from None
+        for f in members:
+            f.write_text(json.dumps({"seeds": list(seeds)}))
+    minutes = (time.perf_counter() - start) / 60  # the population's, shared by its runs
+    rows = []
+    for s, trainer, f in zip(seeds, trainers, members):
+        row = after_training(agent, s, trainer, minutes, budget, args, out)
+        row["train"]["population"] = json.loads(f.read_text())["seeds"] if f.is_file() else None
+        rows.append(row)
+    return rows
+
+
+def after_training(agent: str, seed: int, trainer: Trainer, minutes: float, budget: dict, args,
+                   out: Path) -> dict:  # fmt: skip
+    """The cells after a training phase: multitask (ours and the authors' way), zero-shot,
+    and the adaptation run where the agent has one."""
+    common = _common(agent, seed, args)
+    run_dir = out / f"{agent}_seed{seed}"
+    row: dict = {"agent": agent, "seed": seed, "holdout": None}
+    row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes, "minutes": minutes}
     row["holdout"] = list(trainer.holdout)
     # the authors' measure beside ours: the training episodes' success over the last window
     authors = trainer.training_success()
@@ -216,6 +273,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--checkpoint", default=None, help="a trained run to evaluate and adapt")
     p.add_argument("--out", default="outputs/generalization")
     p.add_argument("--results", default=str(ROOT / "results" / "generalization"))
+    p.add_argument(
+        "--population",
+        action="store_true",
+        help="each agent's seeds (those without a result file) train as one "
+        "population: their worlds stepped as one batch (whole-episode recipes)",
+    )
     p.add_argument("--table-only", action="store_true", help="the table of the result files there")
     p.add_argument("--readme", action="store_true", help="also write the table into the README")
     p.add_argument("--readme-file", default=str(ROOT / "README.md"))
@@ -226,8 +289,18 @@ def main(argv: list[str] | None = None) -> dict:
     results, out = Path(args.results), Path(args.out)
     results.mkdir(parents=True, exist_ok=True)
     table: dict[str, list[dict]] = {}
+    seeds = [int(x) for x in args.seeds.split(",") if x]
     for agent in [a for a in args.agents.split(",") if a]:
-        for seed in [int(x) for x in args.seeds.split(",") if x]:
+        if args.population and not args.table_only:
+            todo = [s for s in seeds if not (results / f"{agent}_seed{s}.json").is_file()]
+            rows = run_population(agent, todo, budget, args, out) if todo else []
+            for row in rows:  # written once the whole population has trained
+                row["budget"] = args.budget
+                (results / f"{agent}_seed{row['seed']}.json").write_text(json.dumps(row, indent=1))
+            table[agent] = [json.loads((results / f"{agent}_seed{s}.json").read_text())
+                            for s in seeds]  # fmt: skip
+            continue
+        for seed in seeds:
             f = results / f"{agent}_seed{seed}.json"
             if args.table_only:
                 if f.is_file():

@@ -162,6 +162,24 @@ def test_table1_arms_runs_only_the_named_agents(tmp_path, monkeypatch):
     assert manifest["experiment"] == "table1" and manifest["seeds"] == [0, 1]
 
 
+def test_table1_population_runs_each_agents_missing_seeds_in_one_call(tmp_path, monkeypatch):
+    import experiments
+
+    ran = []
+    monkeypatch.setattr(experiments, "_generalize", lambda argv: ran.append(argv))
+    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a: "aggregated")
+    results = tmp_path / "results" / "table1_faithful"
+    main(["table1", "--recipe", "faithful", "--budget", "smoke", "--jobs", "1", "--seeds",
+          "0,1,2", "--arms", "modular", "--population", "--root", str(tmp_path)])  # fmt: skip
+    assert [(a[a.index("--seeds") + 1], "--population" in a) for a in ran] == [("0,1,2", True)]
+    (results / "modular_seed1.json").write_text("{}")  # seed 1 finished: the others train
+    ran.clear()
+    main(["table1", "--recipe", "faithful", "--budget", "smoke", "--jobs", "1", "--seeds",
+          "0,1,2", "--arms", "modular,joint", "--population", "--root", str(tmp_path)])  # fmt: skip
+    assert [(a[a.index("--agents") + 1], a[a.index("--seeds") + 1]) for a in ran] == [
+        ("modular", "0,2"), ("joint", "0,1,2")]  # fmt: skip
+
+
 def test_a_rerun_resumes_and_a_changed_config_is_refused(smoke, tmp_path):
     root = copy_of(smoke, tmp_path, "fig4c")
     results, runs = root / "results" / "fig4c_fast", root / "runs" / "fig4c_fast"

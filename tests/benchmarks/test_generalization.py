@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
@@ -90,3 +91,46 @@ def test_the_faithful_full_budget_counts_the_authors_episodes():
         cfg = compose("config", ["recipe=faithful", "agent=modular",
                                  *phase_bounds("full", "faithful", "train")])  # fmt: skip
     assert cfg.collector.max_episodes == 3_000_000 and cfg.collector.max_frames is None
+
+
+def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeypatch):
+    """``--population``: the seeds' training phases as one population (the faithful recipe's
+    whole episodes), then each seed's cells; a rerun of an interrupted evaluation trains
+    nothing more; the improved recipe (slices) is refused, naming why."""
+    from generalization import main
+
+    argv = ["--budget", "smoke", "--recipe", "faithful", "--agents", "modular", "--seeds", "0,1",
+            "--population", "--out", str(tmp_path / "out"), "--results", str(tmp_path / "res"),
+            "threads=1", "env.n_envs=8", "collector.frames_per_batch=96", "collector.max_episodes=null",
+            "collector.max_frames=null", "collector.max_updates=2", "eval.episodes_per_task=2",
+            "eval.n_envs=20", "curriculum.period=1"]  # fmt: skip
+    threads = torch.get_num_threads()
+    try:
+        rows = main(argv)["modular"]
+        assert [r["seed"] for r in rows] == [0, 1]
+        assert [r["train"]["population"] for r in rows] == [[0, 1], [0, 1]]
+        assert (tmp_path / "out" / "modular_population_seeds0-1.pt").is_file()
+        assert rows[0]["multitask_per_task"] != rows[1]["multitask_per_task"] or (
+            rows[0]["multitask_authors_per_task"] != rows[1]["multitask_authors_per_task"]
+        )
+        assert all(r["adaptation"] is not None and r["adapt"]["frames"] > 0 for r in rows)
+        # as if stopped during seed 1's adaptation: its training is spent, nothing is retrained
+        (tmp_path / "res" / "modular_seed1.json").unlink()
+        import torchrl_sketch.trainer.population as population
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("a spent training phase was trained again")
+
+        monkeypatch.setattr(population, "train_population", refuse)
+        again = main(argv)["modular"]
+        assert [r["seed"] for r in again] == [0, 1] and again[0] == rows[0]
+        for key in ("train", "multitask_authors_per_task"):  # the same trained run
+            assert {k: v for k, v in again[1][key].items() if k != "minutes"} == {
+                k: v for k, v in rows[1][key].items() if k != "minutes"
+            }
+        monkeypatch.undo()
+        with pytest.raises(SystemExit, match="--population, modular: .*"):
+            main(["--budget", "smoke", "--agents", "modular", "--seeds", "0,1", "--population",
+                  "--out", str(tmp_path / "fast"), "--results", str(tmp_path / "fast_res"), *TINY])  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
