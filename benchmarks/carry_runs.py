@@ -3,16 +3,18 @@
 A sweep's runs live in ``outputs/experiments/<experiment>_<recipe>/`` (ignored by git). A
 run that is still going when a working session ends is lost if the next session starts from
 a fresh checkout. ``save`` copies what an exact resume needs into
-``results/resume/<folder>/``: each unfinished run's ``checkpoint.pt`` (as ``<run>.pt``), the
-populations' state files and the folder's ``manifest.json``; ``restore`` puts them back, and
-the sweep's own command then resumes every run where it stopped.
+``results/resume/<folder>/``: each unfinished run's ``checkpoint.pt`` (as ``<run>.pt.gz``,
+gzip-compressed), the populations' state files (likewise) and the folder's ``manifest.json``;
+``restore`` puts them back (folders saved before the compression hold plain ``.pt`` files: taken
+as they are), and the sweep's own command then resumes every run where it stopped.
 
 Usage:
     python benchmarks/carry_runs.py save outputs/experiments/fig3b_faithful [...] [--max-mb 2]
     python benchmarks/carry_runs.py restore results/resume/fig3b_faithful [...] [--force]
 
-``save`` refuses a checkpoint larger than ``--max-mb`` (a crafting run's 8.7 MB does not
-belong in git history: finish those runs within a session). ``restore`` leaves a run that
+``save`` refuses a checkpoint larger than ``--max-mb`` once compressed (a crafting run's 8.7 MB
+is 5.1 MB compressed and does not belong in git history: finish those runs within a session;
+a Q automaton's maze run with its replay buffer, 14 MB at 60k transitions, is 0.7 MB). ``restore`` leaves a run that
 already has a checkpoint alone unless ``--force``. Save right after the runs wrote their
 checkpoints (a population's state file and its runs' checkpoints must be from one update:
 the resume checks it), or stop the sweep first.
@@ -21,6 +23,7 @@ the resume checks it), or stop the sweep first.
 from __future__ import annotations
 
 import argparse
+import gzip
 import shutil
 from pathlib import Path
 
@@ -52,15 +55,19 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
     files = [(d / "checkpoint.pt", f"{d.name}.pt") for d in todo]
     files += [(p, p.name) for p in sorted(runs.glob("*_population_seeds*.pt"))
               if not _finished(runs, p)]  # fmt: skip
-    big = [f"{src} ({src.stat().st_size / 2**20:.1f} MB)" for src, _ in files
-           if src.stat().st_size > max_mb * 2**20]  # fmt: skip
+    dest = RESUME / runs.name if dest is None else dest
+    packed = [(src, name, gzip.compress(src.read_bytes(), 6)) for src, name in files]
+    big = [f"{src} ({len(z) / 2**20:.1f} MB compressed)" for src, _, z in packed
+           if len(z) > max_mb * 2**20]  # fmt: skip
     if big:
         raise CarryError(f"larger than --max-mb {max_mb:g}: {', '.join(big)}; nothing copied")
-    dest = RESUME / runs.name if dest is None else dest
     dest.mkdir(parents=True, exist_ok=True)
+    for old in dest.glob("*.pt*"):  # an earlier save's runs (since finished) do not linger
+        old.unlink()
     out = [Path(shutil.copy2(runs / "manifest.json", dest / "manifest.json"))]
-    for src, name in files:
-        out.append(Path(shutil.copy2(src, dest / name)))
+    for _, name, z in packed:
+        (dest / f"{name}.gz").write_bytes(z)
+        out.append(dest / f"{name}.gz")
     return out
 
 
@@ -71,18 +78,23 @@ def restore(saved: Path, force: bool = False, dest: Path | None = None) -> list[
         raise CarryError(f"{str(saved)!r} holds no saved runs (no manifest.json)")
     dest = OUTPUTS / saved.name if dest is None else dest
     plan = [(saved / "manifest.json", dest / "manifest.json")]
-    for f in sorted(saved.glob("*.pt")):
-        if "_population_" in f.name:
-            plan.append((f, dest / f.name))
+    for f in sorted([*saved.glob("*.pt"), *saved.glob("*.pt.gz")]):
+        name = f.name.removesuffix(".gz")
+        if "_population_" in name:
+            plan.append((f, dest / name))
         else:
-            plan.append((f, dest / f.stem / "checkpoint.pt"))
+            plan.append((f, dest / name.removesuffix(".pt") / "checkpoint.pt"))
     there = [str(t) for s, t in plan if t.suffix == ".pt" and t.exists()]
     if there and not force:
         raise CarryError(f"already there (--force replaces them): {', '.join(there)}")
     out = []
     for src, target in plan:
         target.parent.mkdir(parents=True, exist_ok=True)
-        out.append(Path(shutil.copy2(src, target)))
+        if src.suffix == ".gz":
+            target.write_bytes(gzip.decompress(src.read_bytes()))
+            out.append(target)
+        else:
+            out.append(Path(shutil.copy2(src, target)))
     return out
 
 

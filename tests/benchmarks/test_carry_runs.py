@@ -4,6 +4,7 @@ checkpoints and overwrites refused."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -32,8 +33,8 @@ def sweep(root: Path) -> Path:
 def test_save_then_restore_gives_the_unfinished_runs_back(tmp_path):
     runs = sweep(tmp_path)
     saved = save(runs, dest=tmp_path / "resume" / runs.name)
-    assert sorted(p.name for p in saved) == ["manifest.json", "modular_population_seeds0-1.pt",
-                                             "modular_seed0.pt"]  # fmt: skip
+    assert sorted(p.name for p in saved) == ["manifest.json", "modular_population_seeds0-1.pt.gz",
+                                             "modular_seed0.pt.gz"]  # fmt: skip
     fresh = tmp_path / "fresh"
     restore(tmp_path / "resume" / runs.name, dest=fresh)
     assert (fresh / "modular_seed0" / "checkpoint.pt").read_bytes() == b"modular_seed0" * 10
@@ -42,12 +43,36 @@ def test_save_then_restore_gives_the_unfinished_runs_back(tmp_path):
     with pytest.raises(CarryError, match="already there"):
         restore(tmp_path / "resume" / runs.name, dest=fresh)
     restore(tmp_path / "resume" / runs.name, force=True, dest=fresh)
+    # a folder saved before the compression (plain .pt files) restores as it is
+    old = tmp_path / "old" / runs.name
+    old.mkdir(parents=True)
+    (old / "manifest.json").write_text("{}")
+    (old / "joint_seed2.pt").write_bytes(b"plain")
+    restore(old, dest=fresh)
+    assert (fresh / "joint_seed2" / "checkpoint.pt").read_bytes() == b"plain"
+    # a later save replaces the earlier one's files: runs finished since are not carried on
+    (runs / "modular_seed0" / "result.json").write_text("{}")  # its population ended with it
+    again = save(runs, dest=tmp_path / "resume" / runs.name)
+    assert (
+        sorted(p.name for p in (tmp_path / "resume" / runs.name).iterdir())
+        == [p.name for p in again]
+        == ["manifest.json"]
+    )
+
+
+def test_the_compressed_size_is_what_counts(tmp_path):
+    runs = sweep(tmp_path)
+    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(b"\0" * (3 << 20))  # compresses well
+    saved = save(runs, dest=tmp_path / "out")
+    assert (tmp_path / "out" / "modular_seed0.pt.gz") in saved
+    restore(tmp_path / "out", dest=tmp_path / "back")
+    assert (tmp_path / "back" / "modular_seed0" / "checkpoint.pt").read_bytes() == b"\0" * (3 << 20)
 
 
 def test_big_checkpoints_and_other_folders_are_refused(tmp_path):
     runs = sweep(tmp_path)
-    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(b"x" * (3 << 20))
-    with pytest.raises(CarryError, match="larger than --max-mb 2: .*3.0 MB"):
+    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(os.urandom(3 << 20))  # incompressible
+    with pytest.raises(CarryError, match="larger than --max-mb 2: .*3.0 MB compressed"):
         save(runs, dest=tmp_path / "out")
     assert not (tmp_path / "out").exists()
     with pytest.raises(CarryError, match="no manifest.json"):
