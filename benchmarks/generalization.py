@@ -32,6 +32,7 @@ import statistics
 import time
 from pathlib import Path
 
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -159,6 +160,16 @@ def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path) 
     return rows
 
 
+def fresh_evaluation(trainer: Trainer, seed: int, episodes: int):
+    """``trainer``'s evaluation policy on 1,000 fresh worlds seeded with ``seed``, its actions
+    drawn from a stream seeded alike (whatever ran before in the process): ``(env, per-task
+    completion)``."""
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        env = make_sketch_env(trainer.cfg, 1000, seed, evaluation=True)
+        return env, evaluate(env, trainer.eval_actor, episodes, mode=trainer.cfg.eval.mode)
+
+
 def after_training(agent: str, seed: int, trainer: Trainer, minutes: float, budget: dict, args,
                    out: Path) -> dict:  # fmt: skip
     """The cells after a training phase: multitask (ours and the authors' way), zero-shot,
@@ -172,8 +183,7 @@ def after_training(agent: str, seed: int, trainer: Trainer, minutes: float, budg
     authors = trainer.training_success()
     row["multitask_authors"] = authors["train_completion"]
     row["multitask_authors_per_task"] = authors["train_per_task"]
-    env = make_sketch_env(trainer.cfg, 1000, seed + 12345, evaluation=True)
-    per_task = evaluate(env, trainer.eval_actor, budget["episodes"], mode=trainer.cfg.eval.mode)
+    env, per_task = fresh_evaluation(trainer, seed + 12345, budget["episodes"])
     row["multitask"] = float(per_task.mean())
     row["multitask_per_task"] = dict(zip(env.task_names, per_task.tolist()))
     try:
@@ -198,8 +208,7 @@ def after_training(agent: str, seed: int, trainer: Trainer, minutes: float, budg
     start = time.perf_counter()
     adapter = Trainer(adapt_cfg, run_dir=run_dir / "adapt", progress=True)
     adapter.train()
-    env = make_sketch_env(adapter.cfg, 1000, seed + 54321, evaluation=True)
-    per_task = evaluate(env, adapter.eval_actor, budget["episodes"], mode=adapter.cfg.eval.mode)
+    env, per_task = fresh_evaluation(adapter, seed + 54321, budget["episodes"])
     row["adaptation"] = float(per_task.mean())
     row["adaptation_per_task"] = dict(zip(env.task_names, per_task.tolist()))
     row["adapt"] = {"frames": adapter.frames, "episodes": adapter.episodes,

@@ -124,7 +124,7 @@ def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeyp
         monkeypatch.setattr(population, "train_population", refuse)
         again = main(argv)["modular"]
         assert [r["seed"] for r in again] == [0, 1] and again[0] == rows[0]
-        for key in ("train", "multitask_authors_per_task"):  # the same trained run
+        for key in ("train", "multitask_authors_per_task", "multitask_per_task"):  # the same run
             assert {k: v for k, v in again[1][key].items() if k != "minutes"} == {
                 k: v for k, v in rows[1][key].items() if k != "minutes"
             }
