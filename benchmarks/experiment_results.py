@@ -194,9 +194,11 @@ def aggregate(exp, recipe, budget, seeds, runs: Path, results: Path, figures: Pa
     return f"{exp.name} ({recipe}, {budget}): {cells}"
 
 
-def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path) -> str:
+def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path,
+                     partial: bool = False) -> str:  # fmt: skip
     """Table 1 as Markdown: mean ± sd over seeds, the 95% bootstrap CI of the mean over seeds
-    and tasks, the paper's value; the long table as ``table1.csv``."""
+    and tasks, the paper's value; the long table as ``table1.csv``. With ``partial`` (some
+    agents or seeds still running), the finished runs only, the missing ones named below."""
     import pandas as pd
     from generalization import PAPER
     from rliable import metrics
@@ -209,7 +211,7 @@ def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path) -> str
                 rows.setdefault(agent, []).append(json.loads(f.read_text()))
             else:
                 missing.append(f"{agent}_seed{seed}")
-    if missing:
+    if missing and not (partial and rows):
         raise ExperimentError(f"table1: no result for {missing} in {str(results)!r}")
     cols = ("multitask", "zero-shot", "adaptation")
     scores = {(a, c): np.array([list(r[f"{c}_per_task"].values()) for r in rs])
@@ -247,12 +249,15 @@ def aggregate_table1(recipe, budget, seeds, results: Path, figures: Path) -> str
                      f"{adapt} |")  # fmt: skip
     notes = [f"{a} {c}: — ({rs[0][f'{c}_why']})" for a, rs in rows.items()
              for c in cols[1:] if rs[0].get(f"{c}_why")]  # fmt: skip
+    if missing:
+        notes.append(f"Not finished yet: {', '.join(missing)}.")
     path = figures / f"table1_{recipe}.md"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines + ([""] + notes if notes else [])) + "\n")
     print("\n".join(lines))
     print(f"table: {path}; tables: {results}")
-    m = frame[(frame.agent == "modular")].set_index("column")["mean"]
-    return f"table1 ({recipe}, {budget}): modular " + ", ".join(
+    first = "modular" if "modular" in rows else next(iter(rows))
+    m = frame[(frame.agent == first)].set_index("column")["mean"]
+    return f"table1 ({recipe}, {budget}): {first} " + ", ".join(
         f"{c} {v:.2f}" for c, v in m.items()
     )

@@ -303,7 +303,7 @@ def run(args, exp: Experiment) -> str:
         else:
             launch(chosen, recipe, seeds, all_overrides, runs, args.launcher, args.jobs)
     if exp.name == "table1":
-        return aggregate_table1(recipe, budget, seeds, results, figures)
+        return aggregate_table1(recipe, budget, seeds, results, figures, partial=bool(args.arms))
     return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=bool(args.arms))
 
 

@@ -5,7 +5,9 @@ Every results folder an experiment driver wrote (``results/<experiment>_<recipe>
 seeds and tasks with the 95% stratified-bootstrap interval, from ``final.csv``), the seeds that
 have finished out of those the manifest asks for, the env steps, episodes and resumed calls
 per run, and the figure. The lines replace the README's block between ``<!-- experiments -->`` and
-``<!-- /experiments -->``.
+``<!-- /experiments -->``. A block ``<!-- table1:<recipe> -->`` ... ``<!-- /table1:<recipe> -->``
+gets the Table 1 that ``experiments.py table1 --recipe <recipe>`` aggregated from its result
+files (``benchmarks/figures/table1_<recipe>.md``).
 
 Usage:
     python benchmarks/readme_results.py [--results results] [--readme README.md] [--check]
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -86,12 +89,22 @@ def block(results: Path, figures: Path, base: Path = ROOT) -> str:
     return "\n".join(HEADER + body)
 
 
-def replace_block(text: str, new: str, readme: Path) -> str:
-    if START not in text or END not in text:
-        raise SystemExit(f"{readme} has no {START} ... {END} block")
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    return head + START + "\n" + new + "\n" + END + tail
+def replace_block(text: str, new: str, readme: Path, start: str = START, end: str = END) -> str:
+    if start not in text or end not in text:
+        raise SystemExit(f"{readme} has no {start} ... {end} block")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return head + start + "\n" + new + "\n" + end + tail
+
+
+def table1_blocks(text: str, figures: Path, readme: Path) -> str:
+    """``text`` with each ``<!-- table1:<recipe> -->`` block holding ``table1_<recipe>.md``."""
+    for recipe in re.findall(r"<!-- table1:([\w-]+) -->", text):
+        table = figures / f"table1_{recipe}.md"
+        body = table.read_text().strip() if table.is_file() else "No run has finished yet."
+        text = replace_block(text, body, readme, f"<!-- table1:{recipe} -->",
+                             f"<!-- /table1:{recipe} -->")  # fmt: skip
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,11 +117,11 @@ def main(argv: list[str] | None = None) -> int:
     readme = Path(args.readme)
     text = readme.read_text()
     table = block(Path(args.results), Path(args.figures), readme.parent)
-    new = replace_block(text, table, readme)
+    new = table1_blocks(replace_block(text, table, readme), Path(args.figures), readme)
     if args.check:
         if new != text:
-            print(f"{readme}: the experiments block is not what {args.results} gives; run "
-                  "python benchmarks/readme_results.py")  # fmt: skip
+            print(f"{readme}: the experiments or Table 1 blocks are not what {args.results} "
+                  "gives; run python benchmarks/readme_results.py")  # fmt: skip
             return 1
         print(f"{readme}: the experiments block matches {args.results}")
         return 0

@@ -147,12 +147,27 @@ def test_a_rerun_of_table1_aggregates_its_result_files_again(smoke, tmp_path):
         main(["table1", *SMOKE, "--root", str(root), "env.n_envs=8"])
 
 
+def test_a_partial_table1_has_the_finished_runs_and_names_the_others(smoke, tmp_path):
+    root = copy_of(smoke, tmp_path, "table1")
+    (root / "figures").mkdir()
+    (root / "results" / "table1_fast" / "joint_seed0.json").unlink()
+    with pytest.raises(SystemExit, match=r"no result for \['joint_seed0'\]"):
+        main(["table1", *SMOKE, "--aggregate-only", "--root", str(root)])
+    line = main(["table1", *SMOKE, "--aggregate-only", "--arms", "modular", "--root",
+                 str(root)])[-1]  # fmt: skip
+    assert line.startswith("table1 (fast, smoke): modular multitask ")
+    table = (root / "figures" / "table1_fast.md").read_text()
+    agents = [r.split(" | ")[0][2:] for r in table.splitlines() if r.startswith("| ")][1:]
+    assert agents == ["modular", "independent", "option_critic"]
+    assert "Not finished yet: joint_seed0." in table
+
+
 def test_table1_arms_runs_only_the_named_agents(tmp_path, monkeypatch):
     import experiments
 
     ran = []
     monkeypatch.setattr(experiments, "_generalize", lambda argv: ran.append(argv))
-    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a: "aggregated")
+    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a, **k: "aggregated")
     main(["table1", *SMOKE, "--jobs", "1", "--seeds", "0,1", "--arms", "joint,option_critic",
           "--root", str(tmp_path)])  # fmt: skip
     chosen = [(a[a.index("--agents") + 1], a[a.index("--seeds") + 1]) for a in ran]
@@ -167,7 +182,7 @@ def test_table1_population_runs_each_agents_missing_seeds_in_one_call(tmp_path, 
 
     ran = []
     monkeypatch.setattr(experiments, "_generalize", lambda argv: ran.append(argv))
-    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a: "aggregated")
+    monkeypatch.setattr(experiments, "aggregate_table1", lambda *a, **k: "aggregated")
     results = tmp_path / "results" / "table1_faithful"
     main(["table1", "--recipe", "faithful", "--budget", "smoke", "--jobs", "1", "--seeds",
           "0,1,2", "--arms", "modular", "--population", "--root", str(tmp_path)])  # fmt: skip

@@ -62,3 +62,23 @@ def test_a_readme_without_the_block_is_named(tmp_path):
     readme.write_text("no block here\n")
     with pytest.raises(SystemExit, match=r"has no <!-- experiments --> \.\.\. <!-- /experiments"):
         readme_results.main(["--results", str(tmp_path), "--readme", str(readme)])
+
+
+def test_a_table1_block_holds_the_aggregated_table_of_its_recipe(tmp_path):
+    results, figures = tmp_path / "results", tmp_path / "figures"
+    results.mkdir()
+    figures.mkdir()
+    readme = tmp_path / "README.md"
+    readme.write_text("a\n<!-- experiments -->\n<!-- /experiments -->\n<!-- table1:faithful -->\n"
+                      "old\n<!-- /table1:faithful -->\nb\n")  # fmt: skip
+    args = ["--results", str(results), "--figures", str(figures), "--readme", str(readme)]
+    assert readme_results.main(args) == 0
+    assert "<!-- table1:faithful -->\nNo run has finished yet.\n<!-- /table1" in readme.read_text()
+    (figures / "table1_faithful.md").write_text("| agent | multitask |\n| modular | 0.90 |\n")
+    assert readme_results.main([*args, "--check"]) == 1
+    assert readme_results.main(args) == 0
+    assert (
+        "faithful -->\n| agent | multitask |\n| modular | 0.90 |\n<!-- /table1:faithful -->\nb\n"
+        in (readme.read_text())
+    )
+    assert readme_results.main([*args, "--check"]) == 0
