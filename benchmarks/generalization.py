@@ -126,11 +126,11 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
                           out)  # fmt: skip
 
 
-def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path) -> list[dict]:
+def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path):
     """The training phases of ``seeds`` as one population (their worlds stepped as one batch,
     :func:`~torchrl_sketch.trainer.population.train_population`: whole-episode recipes only),
     resumable from the runs' checkpoints and the population's state file beside them; then
-    each seed's evaluations and adaptation on its own. Returns one row per seed."""
+    each seed's evaluations and adaptation on its own. Yields each seed's row as it is done."""
     from torchrl_sketch.trainer.population import train_population
 
     if args.checkpoint:
@@ -152,12 +152,10 @@ def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path) 
         for f in members:
             f.write_text(json.dumps({"seeds": list(seeds)}))
     minutes = (time.perf_counter() - start) / 60  # the population's, shared by its runs
-    rows = []
     for s, trainer, f in zip(seeds, trainers, members):
         row = after_training(agent, s, trainer, minutes, budget, args, out)
         row["train"]["population"] = json.loads(f.read_text())["seeds"] if f.is_file() else None
-        rows.append(row)
-    return rows
+        yield row
 
 
 def fresh_evaluation(trainer: Trainer, seed: int, episodes: int):
@@ -303,7 +301,7 @@ def main(argv: list[str] | None = None) -> dict:
         if args.population and not args.table_only:
             todo = [s for s in seeds if not (results / f"{agent}_seed{s}.json").is_file()]
             rows = run_population(agent, todo, budget, args, out) if todo else []
-            for row in rows:  # written once the whole population has trained
+            for row in rows:  # each written as soon as its seed's cells are done
                 row["budget"] = args.budget
                 (results / f"{agent}_seed{row['seed']}.json").write_text(json.dumps(row, indent=1))
             table[agent] = [json.loads((results / f"{agent}_seed{s}.json").read_text())

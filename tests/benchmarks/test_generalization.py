@@ -97,6 +97,7 @@ def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeyp
     """``--population``: the seeds' training phases as one population (the faithful recipe's
     whole episodes), then each seed's cells; a rerun of an interrupted evaluation trains
     nothing more; the improved recipe (slices) is refused, naming why."""
+    import generalization
     from generalization import main
 
     argv = ["--budget", "smoke", "--recipe", "faithful", "--agents", "modular", "--seeds", "0,1",
@@ -104,9 +105,18 @@ def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeyp
             "threads=1", "env.n_envs=8", "collector.frames_per_batch=96", "collector.max_episodes=null",
             "collector.max_frames=null", "collector.max_updates=2", "eval.episodes_per_task=2",
             "eval.n_envs=20", "curriculum.period=1"]  # fmt: skip
+    seen, after = [], generalization.after_training
+
+    def recording(agent, seed, *args):  # which result files exist as each seed's cells begin
+        seen.append((seed, sorted(f.name for f in (tmp_path / "res").glob("*_seed*.json"))))
+        return after(agent, seed, *args)
+
+    monkeypatch.setattr(generalization, "after_training", recording)
     threads = torch.get_num_threads()
     try:
         rows = main(argv)["modular"]
+        assert seen == [(0, []), (1, ["modular_seed0.json"])]  # each row written when done
+        monkeypatch.undo()
         assert [r["seed"] for r in rows] == [0, 1]
         assert [r["train"]["population"] for r in rows] == [[0, 1], [0, 1]]
         assert (tmp_path / "out" / "modular_population_seeds0-1.pt").is_file()
