@@ -216,11 +216,10 @@ def run_table1(recipe: str, seeds, overrides, budget: str, results: Path, runs: 
                population: bool = False) -> None:  # fmt: skip
     """``generalization.py`` per agent and seed without a result file yet (a rerun resumes);
     with ``population``, per agent: its seeds' training phases as one population."""
-    todo = [(a, str(s)) for a in agents for s in seeds
-            if not (results / f"{a}_seed{s}.json").is_file()]  # fmt: skip
-    if population:
-        todo = [(a, ",".join(s for b, s in todo if b == a)) for a in agents
-                if any(b == a for b, _ in todo)]  # fmt: skip
+    missing = {a: [str(s) for s in seeds if not (results / f"{a}_seed{s}.json").is_file()]
+               for a in agents}  # fmt: skip
+    todo = ([(a, ",".join(ss)) for a, ss in missing.items() if ss] if population
+            else [(a, s) for a, ss in missing.items() for s in ss])  # fmt: skip
     argvs = [["--agents", a, "--seeds", s, "--recipe", recipe, "--out", str(runs),
               "--results", str(results), *TABLE1_BUDGETS[budget], "threads=1",
               *(["--population"] if population else []), *overrides]

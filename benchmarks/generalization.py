@@ -260,14 +260,10 @@ def markdown_table(table: dict[str, list[dict]]) -> list[str]:
 
 def write_readme(lines: list[str], readme: Path) -> None:
     """Replaces the README's block between the ``MARKS`` with ``lines``."""
-    start, end = MARKS
-    text = readme.read_text()
-    if start not in text or end not in text:
-        raise SystemExit(f"{readme} has no {start} ... {end} block")
-    head, rest = text.split(start, 1)
-    tail = rest.split(end, 1)[1]
-    caption = "In brackets: the paper's Table 1."
-    readme.write_text(head + start + "\n" + "\n".join(lines) + "\n\n" + caption + "\n" + end + tail)
+    from readme_results import replace_block
+
+    body = "\n".join(lines) + "\n\nIn brackets: the paper's Table 1."
+    readme.write_text(replace_block(readme.read_text(), body, readme, *MARKS))
 
 
 def main(argv: list[str] | None = None) -> dict:
