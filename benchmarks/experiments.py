@@ -10,7 +10,7 @@ this process, so ``all`` starts the joblib launcher's worker processes once for 
 Usage:
     python benchmarks/experiments.py <fig3a|fig3b|fig3c|fig4a|fig4b|fig4c|table1|all>
         [--recipe fast|faithful] [--budget full|smoke] [--seeds 0,1,2] [--jobs N]
-        [--launcher joblib|slurm|basic] [--arms a,b] [--adopt ARM:SEED=CHECKPOINT]
+        [--launcher joblib|slurm|basic] [--arms a,b] [--adopt ARM:SEED=CHECKPOINT|RESULT.json]
         [--aggregate-only] [--results DIR] [--runs DIR] [--figures DIR] [--root DIR]
         [overrides ...]
 
@@ -24,6 +24,10 @@ The last line reads ``<experiment> (<recipe>, <budget>): <arm> <mean> [<low>, <h
 takes every run finished so far. ``--adopt modular:0=run/checkpoint.pt`` makes a run trained
 outside the sweep (``cliff_multitask.py``, say) that job's run: its config must be the job's
 (checked before it is copied in); the sweep then resumes it and counts its calls.
+``--adopt task_state:0=results/fig3a_faithful/modular_seed0.json`` takes a finished run's
+result file instead (another experiment's run with this job's config: Fig. 3a's modular runs
+are Fig. 4a's and 4b's full arms), and the sweep does not run that job. A job whose result file
+is in the results folder and whose run folder holds no checkpoint is finished: not rerun.
 
 The experiment definitions are in ``experiment_specs.py``, the result files, tables and
 aggregation in ``experiment_results.py``, the figures in ``experiment_figures.py`` and the
@@ -165,31 +169,101 @@ def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: 
 
 
 def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
-          given: list[tuple[str, int, Path]]) -> None:  # fmt: skip
-    """Copies each given checkpoint into its job's run folder (``<arm>_seed<N>/``) after
-    checking that the job would resume it: an arm and seed of the sweep, no run there yet,
-    the same config (all of them checked before any is copied)."""
+          given: list[tuple[str, int, Path]], results: Path | None = None) -> None:  # fmt: skip
+    """Makes each given run that job's (``<arm>_seed<N>``) after checking that the job would
+    have trained it: an arm and seed of the sweep, nothing there yet, the same config (all of
+    them checked before anything is written). A checkpoint (``.pt``) is copied into the job's
+    run folder and the sweep resumes it; a result file (``.json``: a run's ``result.json``, or
+    another experiment's copy of it) of a finished run goes to the results folder as the
+    job's result, and the sweep does not run that job."""
     import shutil
+    import tempfile
 
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_sketch.train import CONF
+    from torchrl_sketch.trainer.checkpoint import config_differences
+    from torchrl_sketch.trainer.config import make_config
+
+    json_jobs = []
     for arm, seed, path in given:
         if arm not in exp.arms or seed not in seeds:
             raise ExperimentError(
                 f"--adopt {arm}:{seed}: {exp.name} runs the arms {', '.join(exp.arms)} with "
                 f"the seeds {seeds}"
             )
+        is_json = path.suffix == ".json"
         if not path.is_file():
-            raise ExperimentError(f"--adopt {arm}:{seed}={path}: no such checkpoint")
-        if (runs / f"{arm}_seed{seed}" / "checkpoint.pt").exists():
             raise ExperimentError(
-                f"--adopt {arm}:{seed}: {str(runs / f'{arm}_seed{seed}')!r} already holds a "
-                "run; nothing is replaced"
+                f"--adopt {arm}:{seed}={path}: no such {'result file' if is_json else 'checkpoint'}"
             )
-    check_checkpoints(exp, recipe, overrides, given)
+        held = [f for f in (runs / f"{arm}_seed{seed}" / "checkpoint.pt",
+                            *([results / f"{arm}_seed{seed}.json"] if results else []))
+                if f.exists()]  # fmt: skip
+        if held:
+            raise ExperimentError(
+                f"--adopt {arm}:{seed}: {str(held[0])!r} already holds that job's run; nothing "
+                "is replaced"
+            )
+        if is_json:
+            if results is None:
+                raise ExperimentError(
+                    f"--adopt {arm}:{seed}={path}: no results folder to put it in"
+                )
+            try:
+                result = json.loads(path.read_text())
+            except (UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise ExperimentError(
+                    f"--adopt {arm}:{seed}={path}: not a JSON file ({err})"
+                ) from None
+            missing = [k for k in ("config", "final", "curve") if k not in result]
+            if missing:
+                raise ExperimentError(
+                    f"--adopt {arm}:{seed}={path}: not the result file of a finished run (no "
+                    f"{', '.join(map(repr, missing))}); adopt its checkpoint instead"
+                )
+            json_jobs.append((arm, seed, path, result))
+    check_checkpoints(exp, recipe, overrides, [g for g in given if g[2].suffix != ".json"])
+    if json_jobs:
+        _fresh_hydra()
+        with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(CONF, version_base="1.3"):
+            arms_dir = write_arms(exp, Path(tmp))
+            for arm, seed, path, result in json_jobs:
+                cfg = make_config(compose("config", job_overrides(exp, recipe, arms_dir, overrides)
+                                          + [f"+arm={arm}", f"seed={seed}"]))  # fmt: skip
+                diff = config_differences(result["config"], cfg)
+                if diff:
+                    raise ExperimentError(
+                        f"{exp.name}: --adopt {arm}:{seed}={path}: that run was trained with "
+                        f"another config ({', '.join(diff[:8])}"
+                        + (f", and {len(diff) - 8} more" if len(diff) > 8 else "")
+                        + "); it is not this job's run"
+                    )
     for arm, seed, path in given:
+        if path.suffix == ".json":
+            continue
         job = runs / f"{arm}_seed{seed}"
         job.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, job / "checkpoint.pt")
         print(f"{exp.name}: the run of {path} is {arm} seed {seed}")
+    for arm, seed, path, result in json_jobs:
+        row = (dict(result) if "experiment" in result  # already an experiment's copy
+               else trim(result, exp, arm, seed, path.parent))  # fmt: skip
+        src = {k: row.get(k) for k in ("experiment", "arm", "seed")}
+        row.update(experiment=exp.name, arm=arm, seed=seed,
+                   adopted_from={"path": str(path), **src})  # fmt: skip
+        results.mkdir(parents=True, exist_ok=True)
+        (results / f"{arm}_seed{seed}.json").write_text(json.dumps(row, indent=1))
+        print(f"{exp.name}: the finished run of {path} is {arm} seed {seed} (its result file)")
+
+
+def pending(exp: Experiment, seeds, runs: Path, results: Path) -> dict[str, list[int]]:
+    """Per arm, the seeds whose job is to run: all but those finished elsewhere (a result file
+    in the results folder, no run folder with a checkpoint to resume)."""
+    return {arm: [s for s in seeds
+                  if not (results / f"{arm}_seed{s}.json").is_file()
+                  or (runs / f"{arm}_seed{s}" / "checkpoint.pt").is_file()]
+            for arm in exp.arms}  # fmt: skip
 
 
 def _adoption(text: str) -> tuple[str, int, Path]:
@@ -199,7 +273,8 @@ def _adoption(text: str) -> tuple[str, int, Path]:
         return arm.strip(), int(seed), Path(path)
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: expected ARM:SEED=CHECKPOINT, e.g. modular:0=outputs/run/checkpoint.pt"
+            f"{text!r}: expected ARM:SEED=CHECKPOINT or ARM:SEED=RESULT.json, e.g. "
+            "modular:0=outputs/run/checkpoint.pt"
         ) from None
 
 
@@ -290,17 +365,31 @@ def run(args, exp: Experiment) -> str:
         if args.adopt:
             if exp.name == "table1":
                 raise ExperimentError("--adopt: table1's runs are generalization.py's, not jobs")
-            adopt(exp, recipe, seeds, all_overrides, runs, args.adopt)
+            adopt(exp, recipe, seeds, all_overrides, runs, args.adopt, results)
         for folder in (results, runs):
             write_manifest(folder, manifest)
         if exp.name == "table1":
             agents = tuple(args.arms or TABLE1_AGENTS)
             run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs,
                        agents, args.population)  # fmt: skip
-        elif args.population:
-            launch_population(chosen, recipe, seeds, all_overrides, runs)
         else:
-            launch(chosen, recipe, seeds, all_overrides, runs, args.launcher, args.jobs)
+            todo = pending(chosen, seeds, runs, results)
+            done = [f"{a}_seed{s}" for a in chosen.arms for s in seeds if s not in todo[a]]
+            if done:
+                print(
+                    f"{exp.name}: finished (a result file, no run to resume), not rerun: "
+                    f"{', '.join(done)}"
+                )
+            groups: dict[tuple, list[str]] = {}  # the arms that run the same seeds
+            for arm, ss in todo.items():
+                if ss:
+                    groups.setdefault(tuple(ss), []).append(arm)
+            for ss, group in groups.items():
+                part = replace(chosen, arms={a: chosen.arms[a] for a in group})
+                if args.population:
+                    launch_population(part, recipe, list(ss), all_overrides, runs)
+                else:
+                    launch(part, recipe, list(ss), all_overrides, runs, args.launcher, args.jobs)
     if exp.name == "table1":
         return aggregate_table1(recipe, budget, seeds, results, figures, partial=bool(args.arms))
     return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=bool(args.arms))
@@ -328,7 +417,8 @@ def main(argv: list[str] | None = None) -> list[str]:
     p.add_argument("--arms", type=lambda t: [a.strip() for a in t.split(",") if a.strip()],
                    default=None, help="run only these arms, e.g. joint,option_critic")  # fmt: skip
     p.add_argument("--adopt", type=_adoption, action="append", default=[],
-                   help="ARM:SEED=CHECKPOINT: a run trained outside the sweep, same config")  # fmt: skip
+                   help="ARM:SEED=CHECKPOINT: a run trained outside the sweep, same config; "
+                   "ARM:SEED=RESULT.json: a finished run's result file, same config")  # fmt: skip
     p.add_argument("--population", action="store_true",
                    help="each arm's seeds as one population in this process, their worlds "
                    "stepped as one batch (whole-episode recipes: --recipe faithful)")  # fmt: skip

@@ -265,13 +265,55 @@ def test_a_run_made_outside_the_sweep_joins_it(tmp_path):
         with pytest.raises(SystemExit, match=r"fig3c runs the arms .* with the seeds \[0\]"):
             main([*sweep, "--adopt", f"modular:1={ckpt}"])
         main([*sweep, "--arms", "modular", "--adopt", f"modular:0={ckpt}"])
-        with pytest.raises(SystemExit, match="already holds a run; nothing is replaced"):
+        with pytest.raises(SystemExit, match="already holds that job's run; nothing is replaced"):
             main([*sweep, "--arms", "modular", "--adopt", f"modular:0={ckpt}"])
     finally:
         torch.set_num_threads(threads)
     run = read(root / "results" / "fig3c_fast" / "modular_seed0.json")
     assert (run["frames"], run["calls"]) == (alone["frames"], 2)
     assert not (root / "runs" / "fig3c_fast" / ".adopt").exists()
+
+
+def test_a_finished_runs_result_file_is_adopted_by_another_experiment(smoke, tmp_path):
+    """Fig. 3a's modular run has Fig. 4a's full-critic config: its result file is that job's
+    result, checked against the job's config, and the sweep does not train it again; another
+    arm's config, a file that is not a finished run's, or a job that has its result, is refused
+    with nothing written."""
+    root, _ = smoke
+    src = root / "results" / "fig3a_fast" / "modular_seed0.json"
+    joint = root / "results" / "fig3a_fast" / "joint_seed0.json"
+    new = tmp_path / "root"
+    sweep = ["fig4a", *SMOKE, "--root", str(new), "--seeds", "0"]
+    with pytest.raises(SystemExit, match=r"another config \(agent.critic: 'task\+state' -> 'state'"):
+        main([*sweep, "--arms", "state", "--adopt", f"state:0={src}"])
+    with pytest.raises(SystemExit, match=r"another config \(agent.name: 'joint' -> 'modular'"):
+        main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={joint}"])
+    manifest = root / "results" / "fig3a_fast" / "manifest.json"
+    with pytest.raises(SystemExit, match=r"not the result file of a finished run \(no 'config'"):
+        main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={manifest}"])
+    assert not (new / "results" / "fig4a_fast").exists() or not any(
+        (new / "results" / "fig4a_fast").glob("*_seed*.json")
+    )
+    line = main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={src}"])[-1]
+    got = read(new / "results" / "fig4a_fast" / "task_state_seed0.json")
+    mine = read(src)
+    assert (got["experiment"], got["arm"], got["seed"]) == ("fig4a", "task_state", 0)
+    assert got["adopted_from"] == {"path": str(src), "experiment": "fig3a", "arm": "modular",
+                                   "seed": 0}  # fmt: skip
+    assert (got["final"], got["curve"], got["frames"]) == (mine["final"], mine["curve"],
+                                                           mine["frames"])  # fmt: skip
+    assert not (new / "runs" / "fig4a_fast" / "task_state_seed0").exists()  # nothing trained
+    assert line.startswith("fig4a (fast, smoke): task_state ")
+    assert f"task_state {got['final']['completion']:.2f} [" in line
+    # a rerun finds the job finished: nothing trained, the same result
+    before = digest(new / "results" / "fig4a_fast")
+    main([*sweep, "--arms", "task_state"])
+    assert not (new / "runs" / "fig4a_fast" / "task_state_seed0").exists()
+    assert digest(new / "results" / "fig4a_fast")["task_state_seed0.json"] == before[
+        "task_state_seed0.json"
+    ]
+    with pytest.raises(SystemExit, match="already holds that job's run; nothing is replaced"):
+        main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={src}"])
 
 
 def test_a_folder_of_another_experiment_is_refused(smoke, tmp_path):

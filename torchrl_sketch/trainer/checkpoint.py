@@ -29,6 +29,7 @@ __all__ = [
     "trainer_state",
     "previous_path",
     "check_same_config",
+    "config_differences",
     "save_checkpoint",
     "read_checkpoint",
     "load_into",
@@ -102,19 +103,16 @@ RESUMABLE_CHANGES = ("checkpoint.resume", "checkpoint.every", "collector.max_min
                      "eval.final_episodes_per_task", "collector.ray_address")  # fmt: skip
 
 
-def check_same_config(path: str | Path, cfg) -> None:
-    """Refuses to resume the checkpoint at ``path`` under a config that differs from the one it
-    was trained with (beyond :data:`RESUMABLE_CHANGES`), naming every differing entry. An
-    option the checkpoint's config does not have yet (added since) counts at its default."""
+def config_differences(old_config: Mapping[str, Any], cfg) -> list[str]:
+    """The entries where ``old_config`` (a run's saved config) and ``cfg`` differ beyond
+    :data:`RESUMABLE_CHANGES`, as ``"key: old -> new"``. An option ``old_config`` does not
+    have yet (added since) counts at its default."""
     from torchrl_sketch.trainer.config import make_config
     from torchrl_sketch.trainer.logging import flat_config
 
-    state = torch.load(path, weights_only=True, map_location="cpu")
-    if state.get("config") is None:
-        return  # an older checkpoint: nothing to compare
-    old, new = flat_config(state["config"]), flat_config(cfg)
-    # an option added since the checkpoint was written is no change at its default (the run
-    # was trained with what the default does)
+    old, new = flat_config(old_config), flat_config(cfg)
+    # an option added since the run was trained is no change at its default (the run was
+    # trained with what the default does)
     default = flat_config(make_config({"env": {"name": cfg.env.name},
                                        "agent": {"name": cfg.agent.name}}))  # fmt: skip
 
@@ -126,9 +124,20 @@ def check_same_config(path: str | Path, cfg) -> None:
             return new.get(key) != default[key]
         return old.get(key) != new.get(key)
 
-    diff = sorted(k for k in old.keys() | new.keys() if kept(k) and differs(k))
+    return [f"{k}: {old.get(k)!r} -> {new.get(k)!r}"
+            for k in sorted(old.keys() | new.keys()) if kept(k) and differs(k)]  # fmt: skip
+
+
+def check_same_config(path: str | Path, cfg) -> None:
+    """Refuses to resume the checkpoint at ``path`` under a config that differs from the one it
+    was trained with (beyond :data:`RESUMABLE_CHANGES`), naming every differing entry
+    (:func:`config_differences`)."""
+    state = torch.load(path, weights_only=True, map_location="cpu")
+    if state.get("config") is None:
+        return  # an older checkpoint: nothing to compare
+    diff = config_differences(state["config"], cfg)
     if diff:
-        shown = ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:8])
+        shown = ", ".join(diff[:8])
         raise CheckpointError(
             f"checkpoint {str(path)!r} was trained with another config ({shown}"
             + (f", and {len(diff) - 8} more" if len(diff) > 8 else "")
