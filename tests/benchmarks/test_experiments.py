@@ -284,7 +284,9 @@ def test_a_finished_runs_result_file_is_adopted_by_another_experiment(smoke, tmp
     joint = root / "results" / "fig3a_fast" / "joint_seed0.json"
     new = tmp_path / "root"
     sweep = ["fig4a", *SMOKE, "--root", str(new), "--seeds", "0"]
-    with pytest.raises(SystemExit, match=r"another config \(agent.critic: 'task\+state' -> 'state'"):
+    with pytest.raises(
+        SystemExit, match=r"another config \(agent.critic: 'task\+state' -> 'state'"
+    ):
         main([*sweep, "--arms", "state", "--adopt", f"state:0={src}"])
     with pytest.raises(SystemExit, match=r"another config \(agent.name: 'joint' -> 'modular'"):
         main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={joint}"])
@@ -309,9 +311,10 @@ def test_a_finished_runs_result_file_is_adopted_by_another_experiment(smoke, tmp
     before = digest(new / "results" / "fig4a_fast")
     main([*sweep, "--arms", "task_state"])
     assert not (new / "runs" / "fig4a_fast" / "task_state_seed0").exists()
-    assert digest(new / "results" / "fig4a_fast")["task_state_seed0.json"] == before[
-        "task_state_seed0.json"
-    ]
+    assert (
+        digest(new / "results" / "fig4a_fast")["task_state_seed0.json"]
+        == before["task_state_seed0.json"]
+    )
     with pytest.raises(SystemExit, match="already holds that job's run; nothing is replaced"):
         main([*sweep, "--arms", "task_state", "--adopt", f"task_state:0={src}"])
 
