@@ -11,8 +11,8 @@ from pathlib import Path
 
 from experiment_specs import Experiment, ExperimentError, hydra_recipe
 
-__all__ = ["check_checkpoints", "job_overrides", "launch", "launch_population",
-           "launcher_overrides", "write_arms"]  # fmt: skip
+__all__ = ["check_job_configs", "job_overrides", "launch", "launch_pending",
+           "launch_population", "launcher_overrides", "write_arms"]  # fmt: skip
 
 
 def write_arms(exp: Experiment, folder: Path) -> Path:
@@ -37,16 +37,22 @@ def job_overrides(exp: Experiment, recipe: str, arms_dir: Path, overrides: list[
             "threads=1", *overrides]  # fmt: skip
 
 
-def check_checkpoints(exp: Experiment, recipe: str, overrides: list[str],
+def check_job_configs(exp: Experiment, recipe: str, overrides: list[str],
                       jobs: list[tuple[str, int, Path]]) -> None:  # fmt: skip
-    """Refuses any ``(arm, seed, checkpoint)`` whose checkpoint was trained with another
-    config than that job of the sweep."""
+    """Refuses any ``(arm, seed, path)`` whose run was trained with another config than that
+    job of the sweep: ``path`` a checkpoint, or (``.json``) a finished run's result file."""
+    import json
     import tempfile
 
     from hydra import compose, initialize_config_dir
 
     from torchrl_sketch.train import CONF
-    from torchrl_sketch.trainer.checkpoint import CheckpointError, check_same_config
+    from torchrl_sketch.trainer.checkpoint import (
+        CheckpointError,
+        check_same_config,
+        config_differences,
+        shown_differences,
+    )
     from torchrl_sketch.trainer.config import make_config
 
     if not jobs:
@@ -55,10 +61,18 @@ def check_checkpoints(exp: Experiment, recipe: str, overrides: list[str],
     with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(CONF, version_base="1.3"):
         arms_dir = write_arms(exp, Path(tmp))
         for arm, seed, path in jobs:
-            cfg = compose("config", job_overrides(exp, recipe, arms_dir, overrides)
-                          + [f"+arm={arm}", f"seed={seed}"])  # fmt: skip
+            cfg = make_config(compose("config", job_overrides(exp, recipe, arms_dir, overrides)
+                                      + [f"+arm={arm}", f"seed={seed}"]))  # fmt: skip
+            if path.suffix == ".json":
+                diff = config_differences(json.loads(path.read_text())["config"], cfg)
+                if diff:
+                    raise ExperimentError(
+                        f"{exp.name}: --adopt {arm}:{seed}={path}: that run was trained with "
+                        f"another config ({shown_differences(diff)}); it is not this job's run"
+                    )
+                continue
             try:
-                check_same_config(path, make_config(cfg))
+                check_same_config(path, cfg)
             except CheckpointError as err:
                 raise ExperimentError(f"{exp.name}: {err}") from None
 
@@ -93,6 +107,24 @@ def launch(exp: Experiment, recipe: str, seeds, overrides, runs: Path, launcher,
             ) from None
     finally:
         sys.argv = saved
+
+
+def launch_pending(exp: Experiment, recipe: str, todo: dict[str, list[int]], overrides,
+                   runs: Path, launcher, jobs, population: bool = False) -> None:  # fmt: skip
+    """Each arm's seeds still to run (``todo``): one multirun (or, with ``population``, one
+    population per arm) per group of arms that run the same seeds."""
+    from dataclasses import replace
+
+    groups: dict[tuple, list[str]] = {}
+    for arm, seeds in todo.items():
+        if seeds:
+            groups.setdefault(tuple(seeds), []).append(arm)
+    for seeds, arms in groups.items():
+        part = replace(exp, arms={a: exp.arms[a] for a in arms})
+        if population:
+            launch_population(part, recipe, list(seeds), overrides, runs)
+        else:
+            launch(part, recipe, list(seeds), overrides, runs, launcher, jobs)
 
 
 def launch_population(exp: Experiment, recipe: str, seeds, overrides, runs: Path) -> None:

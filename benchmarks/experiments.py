@@ -30,8 +30,9 @@ are Fig. 4a's and 4b's full arms), and the sweep does not run that job. A job wh
 is in the results folder and whose run folder holds no checkpoint is finished: not rerun.
 
 The experiment definitions are in ``experiment_specs.py``, the result files, tables and
-aggregation in ``experiment_results.py``, the figures in ``experiment_figures.py`` and the
-launchers in ``experiment_launch.py``; their names are importable from here too.
+aggregation in ``experiment_results.py``, the figures in ``experiment_figures.py``, the
+launchers in ``experiment_launch.py`` and ``--adopt`` in ``experiment_adopt.py``; their names
+are importable from here too.
 """
 
 from __future__ import annotations
@@ -45,12 +46,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from experiment_adopt import adopt, parse_adoption, pending  # noqa: E402, F401
 from experiment_figures import XLABEL, plot_curves, plot_tasks  # noqa: E402, F401
 from experiment_launch import (  # noqa: E402, F401
     _fresh_hydra,
-    check_checkpoints,
+    check_job_configs,
     job_overrides,
     launch,
+    launch_pending,
     launch_population,
     launcher_overrides,
     write_arms,
@@ -165,117 +168,7 @@ def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: 
     """Refuses a run folder whose checkpoint was trained with another config than the job
     that would resume it (Hydra would first rewrite the folder's ``.hydra`` files)."""
     jobs = [(a, s, runs / f"{a}_seed{s}" / "checkpoint.pt") for a in exp.arms for s in seeds]
-    check_checkpoints(exp, recipe, overrides, [job for job in jobs if job[2].is_file()])
-
-
-def adopt(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path,
-          given: list[tuple[str, int, Path]], results: Path | None = None) -> None:  # fmt: skip
-    """Makes each given run that job's (``<arm>_seed<N>``) after checking that the job would
-    have trained it: an arm and seed of the sweep, nothing there yet, the same config (all of
-    them checked before anything is written). A checkpoint (``.pt``) is copied into the job's
-    run folder and the sweep resumes it; a result file (``.json``: a run's ``result.json``, or
-    another experiment's copy of it) of a finished run goes to the results folder as the
-    job's result, and the sweep does not run that job."""
-    import shutil
-    import tempfile
-
-    from hydra import compose, initialize_config_dir
-
-    from torchrl_sketch.train import CONF
-    from torchrl_sketch.trainer.checkpoint import config_differences
-    from torchrl_sketch.trainer.config import make_config
-
-    json_jobs = []
-    for arm, seed, path in given:
-        if arm not in exp.arms or seed not in seeds:
-            raise ExperimentError(
-                f"--adopt {arm}:{seed}: {exp.name} runs the arms {', '.join(exp.arms)} with "
-                f"the seeds {seeds}"
-            )
-        is_json = path.suffix == ".json"
-        if not path.is_file():
-            raise ExperimentError(
-                f"--adopt {arm}:{seed}={path}: no such {'result file' if is_json else 'checkpoint'}"
-            )
-        held = [f for f in (runs / f"{arm}_seed{seed}" / "checkpoint.pt",
-                            *([results / f"{arm}_seed{seed}.json"] if results else []))
-                if f.exists()]  # fmt: skip
-        if held:
-            raise ExperimentError(
-                f"--adopt {arm}:{seed}: {str(held[0])!r} already holds that job's run; nothing "
-                "is replaced"
-            )
-        if is_json:
-            if results is None:
-                raise ExperimentError(
-                    f"--adopt {arm}:{seed}={path}: no results folder to put it in"
-                )
-            try:
-                result = json.loads(path.read_text())
-            except (UnicodeDecodeError, json.JSONDecodeError) as err:
-                raise ExperimentError(
-                    f"--adopt {arm}:{seed}={path}: not a JSON file ({err})"
-                ) from None
-            missing = [k for k in ("config", "final", "curve") if k not in result]
-            if missing:
-                raise ExperimentError(
-                    f"--adopt {arm}:{seed}={path}: not the result file of a finished run (no "
-                    f"{', '.join(map(repr, missing))}); adopt its checkpoint instead"
-                )
-            json_jobs.append((arm, seed, path, result))
-    check_checkpoints(exp, recipe, overrides, [g for g in given if g[2].suffix != ".json"])
-    if json_jobs:
-        _fresh_hydra()
-        with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(CONF, version_base="1.3"):
-            arms_dir = write_arms(exp, Path(tmp))
-            for arm, seed, path, result in json_jobs:
-                cfg = make_config(compose("config", job_overrides(exp, recipe, arms_dir, overrides)
-                                          + [f"+arm={arm}", f"seed={seed}"]))  # fmt: skip
-                diff = config_differences(result["config"], cfg)
-                if diff:
-                    raise ExperimentError(
-                        f"{exp.name}: --adopt {arm}:{seed}={path}: that run was trained with "
-                        f"another config ({', '.join(diff[:8])}"
-                        + (f", and {len(diff) - 8} more" if len(diff) > 8 else "")
-                        + "); it is not this job's run"
-                    )
-    for arm, seed, path in given:
-        if path.suffix == ".json":
-            continue
-        job = runs / f"{arm}_seed{seed}"
-        job.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(path, job / "checkpoint.pt")
-        print(f"{exp.name}: the run of {path} is {arm} seed {seed}")
-    for arm, seed, path, result in json_jobs:
-        row = (dict(result) if "experiment" in result  # already an experiment's copy
-               else trim(result, exp, arm, seed, path.parent))  # fmt: skip
-        src = {k: row.get(k) for k in ("experiment", "arm", "seed")}
-        row.update(experiment=exp.name, arm=arm, seed=seed,
-                   adopted_from={"path": str(path), **src})  # fmt: skip
-        results.mkdir(parents=True, exist_ok=True)
-        (results / f"{arm}_seed{seed}.json").write_text(json.dumps(row, indent=1))
-        print(f"{exp.name}: the finished run of {path} is {arm} seed {seed} (its result file)")
-
-
-def pending(exp: Experiment, seeds, runs: Path, results: Path) -> dict[str, list[int]]:
-    """Per arm, the seeds whose job is to run: all but those finished elsewhere (a result file
-    in the results folder, no run folder with a checkpoint to resume)."""
-    return {arm: [s for s in seeds
-                  if not (results / f"{arm}_seed{s}.json").is_file()
-                  or (runs / f"{arm}_seed{s}" / "checkpoint.pt").is_file()]
-            for arm in exp.arms}  # fmt: skip
-
-
-def _adoption(text: str) -> tuple[str, int, Path]:
-    try:
-        job, path = text.split("=", 1)
-        arm, seed = job.split(":")
-        return arm.strip(), int(seed), Path(path)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected ARM:SEED=CHECKPOINT or ARM:SEED=RESULT.json, e.g. "
-            "modular:0=outputs/run/checkpoint.pt"
-        ) from None
+    check_job_configs(exp, recipe, overrides, [job for job in jobs if job[2].is_file()])
 
 
 # ---------------------------------------------------------------------------- running
@@ -365,7 +258,7 @@ def run(args, exp: Experiment) -> str:
         if args.adopt:
             if exp.name == "table1":
                 raise ExperimentError("--adopt: table1's runs are generalization.py's, not jobs")
-            adopt(exp, recipe, seeds, all_overrides, runs, args.adopt, results)
+            adopt(exp, recipe, seeds, all_overrides, runs, results, args.adopt)
         for folder in (results, runs):
             write_manifest(folder, manifest)
         if exp.name == "table1":
@@ -376,20 +269,10 @@ def run(args, exp: Experiment) -> str:
             todo = pending(chosen, seeds, runs, results)
             done = [f"{a}_seed{s}" for a in chosen.arms for s in seeds if s not in todo[a]]
             if done:
-                print(
-                    f"{exp.name}: finished (a result file, no run to resume), not rerun: "
-                    f"{', '.join(done)}"
-                )
-            groups: dict[tuple, list[str]] = {}  # the arms that run the same seeds
-            for arm, ss in todo.items():
-                if ss:
-                    groups.setdefault(tuple(ss), []).append(arm)
-            for ss, group in groups.items():
-                part = replace(chosen, arms={a: chosen.arms[a] for a in group})
-                if args.population:
-                    launch_population(part, recipe, list(ss), all_overrides, runs)
-                else:
-                    launch(part, recipe, list(ss), all_overrides, runs, args.launcher, args.jobs)
+                print(f"{exp.name}: finished (a result file, no run to resume), not rerun: "
+                      f"{', '.join(done)}")  # fmt: skip
+            launch_pending(chosen, recipe, todo, all_overrides, runs, args.launcher, args.jobs,
+                           args.population)  # fmt: skip
     if exp.name == "table1":
         return aggregate_table1(recipe, budget, seeds, results, figures, partial=bool(args.arms))
     return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=bool(args.arms))
@@ -416,7 +299,7 @@ def main(argv: list[str] | None = None) -> list[str]:
     p.add_argument("--launcher", default="joblib", choices=("joblib", "slurm", "basic"))
     p.add_argument("--arms", type=lambda t: [a.strip() for a in t.split(",") if a.strip()],
                    default=None, help="run only these arms, e.g. joint,option_critic")  # fmt: skip
-    p.add_argument("--adopt", type=_adoption, action="append", default=[],
+    p.add_argument("--adopt", type=parse_adoption, action="append", default=[],
                    help="ARM:SEED=CHECKPOINT: a run trained outside the sweep, same config; "
                    "ARM:SEED=RESULT.json: a finished run's result file, same config")  # fmt: skip
     p.add_argument("--population", action="store_true",

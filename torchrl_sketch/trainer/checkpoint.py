@@ -30,6 +30,7 @@ __all__ = [
     "previous_path",
     "check_same_config",
     "config_differences",
+    "shown_differences",
     "save_checkpoint",
     "read_checkpoint",
     "load_into",
@@ -137,12 +138,16 @@ def check_same_config(path: str | Path, cfg) -> None:
         return  # an older checkpoint: nothing to compare
     diff = config_differences(state["config"], cfg)
     if diff:
-        shown = ", ".join(diff[:8])
         raise CheckpointError(
-            f"checkpoint {str(path)!r} was trained with another config ({shown}"
-            + (f", and {len(diff) - 8} more" if len(diff) > 8 else "")
-            + "); resume it with its own config, or give this run another folder"
+            f"checkpoint {str(path)!r} was trained with another config ({shown_differences(diff)}"
+            "); resume it with its own config, or give this run another folder"
         )
+
+
+def shown_differences(diff: list[str], most: int = 8) -> str:
+    """The first ``most`` of :func:`config_differences`' entries, and how many more."""
+    more = f", and {len(diff) - most} more" if len(diff) > most else ""
+    return ", ".join(diff[:most]) + more
 
 
 def previous_path(path: str | Path) -> Path:
