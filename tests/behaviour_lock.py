@@ -211,6 +211,25 @@ def case_train_faithful() -> dict:
     )  # fmt: skip
 
 
+def case_train_option_critic_faithful() -> dict:
+    """The option-critic baseline under the faithful recipe (its slices, RMSProp, every task
+    active): the options' collection path and loss."""
+    return _train(
+        ["recipe=faithful", "agent=option_critic", "curriculum=no_length",
+         "collector.max_updates=6", "logger=none", "checkpoint.every=0", "threads=1",
+         "eval.every=0", "env.n_envs=20", "collector.frames_per_batch=300"]
+    )  # fmt: skip
+
+
+def case_train_option_critic_fast() -> dict:
+    """The option-critic baseline under the improved recipe, small."""
+    return _train(
+        ["recipe=fast", "agent=option_critic", "curriculum=no_length",
+         "collector.max_updates=4", "logger=none", "checkpoint.every=0", "threads=1",
+         "eval.every=0", "env.n_envs=32", "collector.frames_per_batch=512"]
+    )  # fmt: skip
+
+
 def case_train_cliff() -> dict:
     """The cliff recipe, a few updates (continuous subpolicies, MLP critic, PPO)."""
     return _train(
@@ -233,6 +252,8 @@ CASES: dict[str, Callable[[], object]] = {
     "train_default": case_train_default,
     "train_slices_maze": case_train_slices_maze,
     "train_faithful": case_train_faithful,
+    "train_option_critic_faithful": case_train_option_critic_faithful,
+    "train_option_critic_fast": case_train_option_critic_fast,
     "train_cliff": case_train_cliff,
 }
 

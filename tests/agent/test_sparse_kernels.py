@@ -151,3 +151,18 @@ def test_sparse_dot_refuses_entries_outside_the_weight():
     offset[row] = weight.shape[0]  # every entry of this row past the end
     with pytest.raises(IndexError, match=rf"row {row}: observation_index \+ offset reads"):
         sparse.sparse_dot(index, value, weight, offset)
+
+
+def test_the_graph_free_path_gives_the_same_bits_and_the_same_refusals():
+    # without a graph to record (no_grad, or tables that need no gradient) the kernel runs
+    # without the autograd Function: the same sums, nothing recorded, the same checks
+    index, value, sym, table, bias, _ = _batch()
+    with_graph = embedding_sum(index, value, table, sym * 50, bias, sym)
+    assert with_graph.requires_grad
+    with torch.no_grad():
+        free = embedding_sum(index, value, table, sym * 50, bias, sym)
+    frozen = embedding_sum(index, value, table.detach(), sym * 50, bias.detach(), sym)
+    assert not free.requires_grad and not frozen.requires_grad
+    assert torch.equal(free, with_graph.detach()) and torch.equal(frozen, free)
+    with torch.no_grad(), pytest.raises(ValueError, match="bias_index 3 outside 0..2"):
+        embedding_sum(index, value, table, sym * 50, bias, sym + 1)

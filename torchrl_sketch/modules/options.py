@@ -34,7 +34,7 @@ from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpoli
 from torchrl_sketch.modules.joint import JointNet
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SubpolicyStack
-from torchrl_sketch.modules.sparse import feature_keys
+from torchrl_sketch.modules.sparse import embedding_sum, feature_keys
 
 __all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
 
@@ -199,6 +199,33 @@ class OptionCriticActor(TensorDictModuleBase):
     def values(self) -> OptionValues:
         return self._values[0]
 
+    def _lean(self) -> bool:
+        """Whether :meth:`_lean_parts` applies: discrete options and option values over the
+        world's non-zero features, with the task as the values' encoding."""
+        net = self.values.module
+        return (not self.policy.continuous and self.policy.sparse and net.sparse
+                and isinstance(net.encoding, TaskEncoding))  # fmt: skip
+
+    def _lean_parts(self, feats, task: torch.Tensor):
+        """``beta_w(s)`` of every option and ``Q_Omega(s, . | task)``, ``(N, K)`` each, as
+        :meth:`OptionPolicy.termination_probs` and :meth:`OptionValues.values` compute them,
+        bit for bit, without the general modules' checks and reshapes (a collection step of
+        100 worlds is mostly per-call overhead). The task's one-hot entry, which the general
+        path appends after each row's last non-zero, is the last term of the same sum: its
+        weight row added after the kernel's sum of the features."""
+        index, value = feats
+        term, net = self.policy.termination, self.values.module
+        h = torch.relu(embedding_sum(index, value, term.w1[0], None, term.b1, None))
+        beta = torch.sigmoid(torch.addmm(term.b2[0], h, term.w2[0]))
+        stack, enc = net.stack, net.encoding
+        task = task.reshape(-1).long()
+        if task.numel() and (task.min() < 0 or task.max() >= enc.n_tasks):
+            raise ValueError(f"task indices must lie in 0..{enc.n_tasks - 1}")
+        w1 = stack.w1[0]
+        h = embedding_sum(index, value, w1, None, stack.b1, None) + w1[net.in_dim + task]
+        q = torch.addmm(stack.b2[0], torch.relu(h), stack.w2[0])
+        return beta, q
+
     def get_dist(self, tensordict: TensorDictBase):
         """The action distribution of the rows' ``option`` entries (the options they ran)."""
         return self.policy.dist(self.policy.features(tensordict), tensordict.get("option"))
@@ -210,16 +237,26 @@ class OptionCriticActor(TensorDictModuleBase):
         batch = tensordict.get("option").shape
         prev = tensordict.get("option").reshape(-1).long()
         n, k = prev.shape[0], policy.n_options
-        beta = policy.termination_probs(feats).gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
+        if self._lean():
+            beta_all, q = self._lean_parts(feats, tensordict.get("task"))
+        else:
+            beta_all, q = policy.termination_probs(feats), None
+        beta = beta_all.gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
         greedy = interaction_type() not in (None, InteractionType.RANDOM)
         fire = beta > 0.5 if greedy else torch.rand(n, device=beta.device) < beta
         terminate = (prev < 0) | fire
-        best = self.values.values(tensordict).argmax(-1)
+        best = (self.values.values(tensordict) if q is None else q).argmax(-1)
         if not greedy and self.eps > 0:
             explore = torch.rand(n, device=best.device) < self.eps
             best = torch.where(explore, torch.randint(k, (n,), device=best.device), best)
         option = torch.where(terminate, best, prev)
-        dist = policy.dist(feats, option)
+        if self._lean():  # the routed intra-option policy without its module's checks
+            intra, (index, value) = policy.intra, feats
+            w1 = intra.w1.view(-1, intra.hidden)
+            h = torch.relu(embedding_sum(index, value, w1, option * intra.in_dim, intra.b1, option))
+            dist = Categorical(logits=intra._all_heads(h, option))
+        else:
+            dist = policy.dist(feats, option)
         if policy.continuous:
             action, _ = dist.mode if greedy else dist.sample()
             stop = torch.zeros(n, dtype=torch.long, device=action.device)

@@ -117,22 +117,29 @@ if HAVE_NUMBA:
                     o[c] += v * g[c]
 
 
+def _sum_forward(table, bias, index, value, offset, bias_index) -> torch.Tensor:
+    """The forward kernel over all rows (split over the torch threads), raising for a row
+    that would read outside ``table`` or ``bias``."""
+    n = index.shape[0]
+    out = table.new_empty(n, table.shape[1])
+    t, b = table.detach().contiguous(), bias.detach().contiguous()
+    bad = torch.zeros(n, dtype=torch.uint8)
+    run_split(_sum_rows, n, _MIN_ROWS, index.numpy(), value.numpy(),
+              offset.numpy(), t.numpy(), b.numpy(), bias_index.numpy(), out.numpy(),
+              bad.numpy())  # fmt: skip
+    if bool(bad.any()):
+        _raise_bad_row(int(bad.nonzero()[0, 0]), index, value, offset, table.shape[0],
+                       bias_index, bias.shape[0])  # fmt: skip
+    return out
+
+
 class _EmbeddingSum(torch.autograd.Function):
     """``out[n] = bias[bias_index[n]] + sum_w value[n, w] * table[offset[n] + index[n, w]]``;
     gradients for ``table`` and ``bias``."""
 
     @staticmethod
     def forward(ctx, table, bias, index, value, offset, bias_index):
-        n = index.shape[0]
-        out = table.new_empty(n, table.shape[1])
-        t, b = table.detach().contiguous(), bias.detach().contiguous()
-        bad = torch.zeros(n, dtype=torch.uint8)
-        run_split(_sum_rows, n, _MIN_ROWS, index.numpy(), value.numpy(),
-                  offset.numpy(), t.numpy(), b.numpy(), bias_index.numpy(), out.numpy(),
-                  bad.numpy())  # fmt: skip
-        if bool(bad.any()):
-            _raise_bad_row(int(bad.nonzero()[0, 0]), index, value, offset, table.shape[0],
-                           bias_index, bias.shape[0])  # fmt: skip
+        out = _sum_forward(table, bias, index, value, offset, bias_index)
         ctx.save_for_backward(index, value, offset, bias_index)
         ctx.rows, ctx.bias_rows = table.shape[0], bias.shape[0]
         return out
@@ -197,6 +204,10 @@ def embedding_sum(
         )
         # off and bi are contiguous already (torch.zeros, or a reshape(-1))
         index, value = index.contiguous(), value.contiguous()
+        if not (torch.is_grad_enabled() and (table.requires_grad or b.requires_grad)):
+            # no graph to record (collection, evaluation): the kernel without the autograd
+            # Function's own cost, about half of a 100-row call
+            return _sum_forward(table, b, index, value, off, bi)
         return _EmbeddingSum.apply(table, b, index, value, off, bi)
     index = index.long()  # embedding_bag reads int32 or int64 only
     if offset is not None:
