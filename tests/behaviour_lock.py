@@ -211,23 +211,23 @@ def case_train_faithful() -> dict:
     )  # fmt: skip
 
 
-def case_train_option_critic_faithful() -> dict:
-    """The option-critic baseline under the faithful recipe (its slices, RMSProp, every task
-    active): the options' collection path and loss."""
+def _train_option_critic(recipe: str, updates: int, n_envs: int, frames: int) -> dict:
+    """The option-critic baseline, every task active (its curriculum), a few updates."""
     return _train(
-        ["recipe=faithful", "agent=option_critic", "curriculum=no_length",
-         "collector.max_updates=6", "logger=none", "checkpoint.every=0", "threads=1",
-         "eval.every=0", "env.n_envs=20", "collector.frames_per_batch=300"]
+        [f"recipe={recipe}", "agent=option_critic", "curriculum=no_length",
+         f"collector.max_updates={updates}", "logger=none", "checkpoint.every=0", "threads=1",
+         "eval.every=0", f"env.n_envs={n_envs}", f"collector.frames_per_batch={frames}"]
     )  # fmt: skip
+
+
+def case_train_option_critic_faithful() -> dict:
+    """Under the faithful recipe (its slices, RMSProp): the options' collection step and loss."""
+    return _train_option_critic("faithful", 6, 20, 300)
 
 
 def case_train_option_critic_fast() -> dict:
-    """The option-critic baseline under the improved recipe, small."""
-    return _train(
-        ["recipe=fast", "agent=option_critic", "curriculum=no_length",
-         "collector.max_updates=4", "logger=none", "checkpoint.every=0", "threads=1",
-         "eval.every=0", "env.n_envs=32", "collector.frames_per_batch=512"]
-    )  # fmt: skip
+    """Under the improved recipe (PPO, Adam), small."""
+    return _train_option_critic("fast", 4, 32, 512)
 
 
 def case_train_cliff() -> dict:
