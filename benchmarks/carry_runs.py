@@ -56,7 +56,7 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
     files += [(p, p.name) for p in sorted(runs.glob("*_population_seeds*.pt"))
               if not _finished(runs, p)]  # fmt: skip
     dest = RESUME / runs.name if dest is None else dest
-    packed = [(src, name, gzip.compress(src.read_bytes(), 6)) for src, name in files]
+    packed = [(src, name, gzip.compress(src.read_bytes(), 6, mtime=0)) for src, name in files]
     big = [f"{src} ({len(z) / 2**20:.1f} MB compressed)" for src, _, z in packed
            if len(z) > max_mb * 2**20]  # fmt: skip
     if big:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -77,3 +78,16 @@ def test_big_checkpoints_and_other_folders_are_refused(tmp_path):
     assert not (tmp_path / "out").exists()
     with pytest.raises(CarryError, match="no manifest.json"):
         save(tmp_path, dest=tmp_path / "out")
+
+
+def test_an_unchanged_checkpoint_is_saved_as_the_same_bytes(tmp_path):
+    # no timestamp in the gzip header: a run that did not move since the last save gives
+    # git nothing new to store
+    runs = sweep(tmp_path)
+    dest = tmp_path / "resume" / runs.name
+    save(runs, dest=dest)
+    first = (dest / "modular_seed0.pt.gz").read_bytes()
+    os.utime(runs / "modular_seed0" / "checkpoint.pt", (1, 1))
+    time.sleep(1.1)  # a header timestamp (seconds) would differ now
+    save(runs, dest=dest)
+    assert (dest / "modular_seed0.pt.gz").read_bytes() == first
