@@ -34,7 +34,7 @@ from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpoli
 from torchrl_sketch.modules.joint import JointNet
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SubpolicyStack
-from torchrl_sketch.modules.sparse import embedding_sum, feature_keys
+from torchrl_sketch.modules.sparse import feature_keys
 
 __all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
 
@@ -213,17 +213,12 @@ class OptionCriticActor(TensorDictModuleBase):
         100 worlds is mostly per-call overhead). The task's one-hot entry, which the general
         path appends after each row's last non-zero, is the last term of the same sum: its
         weight row added after the kernel's sum of the features."""
-        index, value = feats
-        term, net = self.policy.termination, self.values.module
-        h = torch.relu(embedding_sum(index, value, term.w1[0], None, term.b1, None))
-        beta = torch.sigmoid(torch.addmm(term.b2[0], h, term.w2[0]))
-        stack, enc = net.stack, net.encoding
+        net = self.values.module
+        beta = torch.sigmoid(self.policy.termination.sparse_logits(*feats, None))
         task = task.reshape(-1).long()
-        if task.numel() and (task.min() < 0 or task.max() >= enc.n_tasks):
-            raise ValueError(f"task indices must lie in 0..{enc.n_tasks - 1}")
-        w1 = stack.w1[0]
-        h = embedding_sum(index, value, w1, None, stack.b1, None) + w1[net.in_dim + task]
-        q = torch.addmm(stack.b2[0], torch.relu(h), stack.w2[0])
+        if task.numel() and (task.min() < 0 or task.max() >= net.encoding.n_tasks):
+            raise ValueError(f"task indices must lie in 0..{net.encoding.n_tasks - 1}")
+        q = net.stack.sparse_logits(*feats, None, extra=net.stack.w1[0][net.in_dim + task])
         return beta, q
 
     def get_dist(self, tensordict: TensorDictBase):
@@ -237,7 +232,8 @@ class OptionCriticActor(TensorDictModuleBase):
         batch = tensordict.get("option").shape
         prev = tensordict.get("option").reshape(-1).long()
         n, k = prev.shape[0], policy.n_options
-        if self._lean():
+        lean = self._lean()
+        if lean:
             beta_all, q = self._lean_parts(feats, tensordict.get("task"))
         else:
             beta_all, q = policy.termination_probs(feats), None
@@ -250,11 +246,8 @@ class OptionCriticActor(TensorDictModuleBase):
             explore = torch.rand(n, device=best.device) < self.eps
             best = torch.where(explore, torch.randint(k, (n,), device=best.device), best)
         option = torch.where(terminate, best, prev)
-        if self._lean():  # the routed intra-option policy without its module's checks
-            intra, (index, value) = policy.intra, feats
-            w1 = intra.w1.view(-1, intra.hidden)
-            h = torch.relu(embedding_sum(index, value, w1, option * intra.in_dim, intra.b1, option))
-            dist = Categorical(logits=intra._all_heads(h, option))
+        if lean:  # the routed intra-option policy without its module's checks
+            dist = Categorical(logits=policy.intra.sparse_logits(*feats, option))
         else:
             dist = policy.dist(feats, option)
         if policy.continuous:

@@ -95,10 +95,7 @@ class SubpolicyStack(RoutedStack):
         if n == 0:
             return self.b2.new_zeros(*batch, self.n_actions)
         if self.first_layer == "sparse":
-            index, value = features
-            w1 = self.w1.view(-1, self.hidden)
-            h = torch.relu(embedding_sum(index, value, w1, sym * self.in_dim, self.b1, sym))
-            logits = self._all_heads(h, sym)
+            logits = self.sparse_logits(*features, sym)
         else:
             x = features[0].reshape(-1, self.in_dim).float()
 
@@ -108,6 +105,28 @@ class SubpolicyStack(RoutedStack):
 
             logits = grouped(x, sym, self.n_symbols, mlp)
         return logits.view(*batch, self.n_actions)
+
+    def sparse_logits(
+        self,
+        index: torch.Tensor,
+        value: torch.Tensor,
+        sym: torch.Tensor | None,
+        extra: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Logits ``(N, n_actions)`` of a sparse first layer, the inputs unchecked (the
+        kernel still refuses a row that would read outside the weights): each row through
+        its symbol ``sym`` (long ``(N,)``), or with ``sym=None`` through a one-symbol stack's
+        only MLP; ``extra`` (``(N, hidden)``, or None) is added to the first layer's sum
+        before the ReLU, as its last term."""
+        if sym is None:
+            pre = embedding_sum(index, value, self.w1[0], None, self.b1, None)
+        else:
+            w1 = self.w1.view(-1, self.hidden)
+            pre = embedding_sum(index, value, w1, sym * self.in_dim, self.b1, sym)
+        h = torch.relu(pre if extra is None else pre + extra)
+        if sym is None:
+            return torch.addmm(self.b2[0], h, self.w2[0])
+        return self._all_heads(h, sym)
 
     def _all_heads(self, h: torch.Tensor, sym: torch.Tensor) -> torch.Tensor:
         """Every symbol's output layer on every row (one matmul), then each row's own: cheaper
