@@ -60,7 +60,7 @@ CRITICS = {
     "state": Arm("state", {"agent": "modular"}, {"agent.critic": "state"}),
     "task": Arm("task", {"agent": "modular"}, {"agent.critic": "task", **CONSTANT}),
     "none": Arm("none", {"agent": "modular"}, {"agent.critic": "none", **CONSTANT},
-                MODULAR / 2, "§4.4: below half the full critic's after 3M episodes"),
+                MODULAR / 2, "the paper, §4.4: under half the full critic's"),
 }  # fmt: skip
 CURRICULA = {
     "full": Arm("len+wgt (full)", {"agent": "modular", "curriculum": "default"}, paper=MODULAR,
