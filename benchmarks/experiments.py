@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> list[str]:
                    "ARM:SEED=RESULT.json: a finished run's result file, same config")  # fmt: skip
     p.add_argument("--population", action="store_true",
                    help="each arm's seeds as one population in this process, their worlds "
-                   "stepped as one batch (whole-episode recipes: --recipe faithful)")  # fmt: skip
+                   "stepped as one batch (--recipe faithful: whole episodes, or the option-critic's slices)")  # fmt: skip
     p.add_argument("--aggregate-only", action="store_true", help="only the tables and figures")
     p.add_argument("--results", default=None, help="this experiment's results folder")
     p.add_argument("--runs", default=None, help="this experiment's sweep folder")

@@ -18,8 +18,8 @@ Usage:
         [overrides ...]
 
 ``--population`` trains each agent's seeds as one population (``recipe=faithful``: their worlds
-stepped as one batch, 1.4-1.8x the episodes per CPU second of separate runs); each seed's
-evaluations and adaptation then run on their own.
+stepped as one batch, 1.4-1.8x the episodes per CPU second of separate runs, 1.4x for the
+option-critic's slices); each seed's evaluations and adaptation then run on their own.
 
 The last line reads ``generalization: modular multitask <M> zero-shot <Z> adaptation <A>``.
 """
@@ -128,7 +128,7 @@ def run(agent: str, seed: int, budget: dict, args, out: Path) -> dict:
 
 def run_population(agent: str, seeds: list[int], budget: dict, args, out: Path):
     """The training phases of ``seeds`` as one population (their worlds stepped as one batch,
-    :func:`~torchrl_sketch.trainer.population.train_population`: whole-episode recipes only),
+    :func:`~torchrl_sketch.trainer.population.train_population`: whole episodes or slices),
     resumable from the runs' checkpoints and the population's state file beside them; then
     each seed's evaluations and adaptation on its own. Yields each seed's row as it is done."""
     from torchrl_sketch.trainer.population import train_population
@@ -280,7 +280,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--population",
         action="store_true",
         help="each agent's seeds (those without a result file) train as one "
-        "population: their worlds stepped as one batch (whole-episode recipes)",
+        "population: their worlds stepped as one batch (whole episodes or slices)",
     )
     p.add_argument("--table-only", action="store_true", help="the table of the result files there")
     p.add_argument("--readme", action="store_true", help="also write the table into the README")

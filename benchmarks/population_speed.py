@@ -6,9 +6,10 @@ Usage:
     python benchmarks/population_speed.py [--runs 3] [--updates 40] [--rounds 2] [overrides ...]
 
 Prints, per round (alone, then together, interleaved), each way's CPU seconds and the runs'
-recorded episode steps per CPU second, then the machine's fill bandwidth and matmul rate. The
-last line reads ``population_speed: <R> runs together <X>x the recorded episode steps per CPU
-second of the same runs alone``.
+recorded episode steps per CPU second (env steps, for runs on slices: ``agent=option_critic
+curriculum=no_length``), then the machine's fill bandwidth and matmul rate. The last line reads
+``population_speed: <R> runs together <X>x the recorded episode steps per CPU second of the
+same runs alone``.
 """
 
 from __future__ import annotations
@@ -39,12 +40,15 @@ def trainers(runs: int, updates: int, overrides: list[str]) -> list[Trainer]:
 
 
 def steps(ts: list[Trainer]) -> int:
-    """The recorded episodes' steps of the runs' updates (the curriculum's episode lengths)."""
-    return sum(int(t.curriculum_steps) for t in ts)
+    """The recorded episodes' steps of the runs' updates (the curriculum's episode lengths);
+    for runs on slices (the option-critic's faithful config), their env steps."""
+    return sum(int(t.curriculum_steps if t.episodic else t.frames) for t in ts)
 
 
 def timed(ts: list[Trainer], together: bool) -> tuple[float, int]:
     for t in ts:  # count the recorded episode steps each update trains on
+        if not t.episodic:
+            continue
         t.curriculum_steps = 0
         update = t.curriculum.update
 
@@ -72,18 +76,20 @@ def main(argv: list[str] | None = None) -> float:
     tune_malloc()
     torch.set_num_threads(1)
     print(f"before: {reference_line(machine_reference())}")
-    ratios = []
+    ratios, unit = [], "episode steps"
     for r in range(args.rounds):
         alone = timed(trainers(args.runs, args.updates, args.overrides), together=False)
-        together = timed(trainers(args.runs, args.updates, args.overrides), together=True)
+        trainers_run = trainers(args.runs, args.updates, args.overrides)
+        together = timed(trainers_run, together=True)
+        unit = "episode steps" if trainers_run[0].episodic else "env steps"
         ratio = (together[1] / together[0]) / (alone[1] / alone[0])
         ratios.append(ratio)
         print(f"round {r + 1}: {args.runs} runs x {args.updates} updates alone {alone[0]:.1f} CPU s "
-              f"({alone[1] / alone[0]:,.0f} episode steps/CPU s), together {together[0]:.1f} "
+              f"({alone[1] / alone[0]:,.0f} {unit}/CPU s), together {together[0]:.1f} "
               f"CPU s ({together[1] / together[0]:,.0f}): {ratio:.2f}x")  # fmt: skip
     print(f"after:  {reference_line(machine_reference())}")
     best = max(ratios)
-    print(f"population_speed: {args.runs} runs together {best:.2f}x the recorded episode steps "
+    print(f"population_speed: {args.runs} runs together {best:.2f}x the recorded {unit} "
           f"per CPU second of the same runs alone (best of {args.rounds} rounds, 1 thread)")  # fmt: skip
     return best
 

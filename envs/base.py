@@ -23,7 +23,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
-from .checks import check_batch_size, check_discrete_action, check_probs, sample_tasks
+from .checks import (
+    check_batch_size,
+    check_discrete_action,
+    check_probs,
+    check_row_probs,
+    sample_row_tasks,
+    sample_tasks,
+)
 from .resets import RowResetMixin, reset_output
 
 __all__ = [
@@ -99,15 +106,29 @@ class TaskDistribution:
 
     @property
     def task_probs(self) -> torch.Tensor:
-        """Distribution of the task given to each resetting row; set it between batches."""
+        """Distribution of the task given to each resetting row; set it between batches.
+
+        ``(n_tasks,)``: every resetting row draws from it (the default, uniform). ``(num_envs,
+        n_tasks)``: row ``i`` draws from row ``i``'s own distribution (several runs sharing
+        one batch of worlds, each block of rows with its run's curriculum)."""
         return self._task_probs
 
     @task_probs.setter
     def task_probs(self, probs: torch.Tensor | Sequence[float]) -> None:
-        self._task_probs = check_probs(probs, len(self.task_names), "task_probs").to(self.device)
+        p = torch.as_tensor(probs)
+        n = len(self.task_names)
+        if p.ndim == 2:
+            self._task_probs = check_row_probs(p, self.num_envs, n, "task_probs").to(self.device)
+        else:
+            self._task_probs = check_probs(p, n, "task_probs").to(self.device)
 
     def draw_tasks(self, n: int) -> torch.Tensor:
         """Draws ``n`` task indices from :attr:`task_probs` with ``self.rng``."""
+        if self._task_probs.ndim == 2:
+            raise ValueError(
+                f"draw_tasks({n}): task_probs holds one distribution per row "
+                f"{tuple(self._task_probs.shape)}; draw for given rows with tasks_for(rows, None)"
+            )
         return sample_tasks(self._task_probs, n, self.rng)
 
     def tasks_for(self, rows: torch.Tensor, tensordict: TensorDictBase | None) -> torch.Tensor:
@@ -130,6 +151,8 @@ class TaskDistribution:
                     f"task {task.tolist()} outside 0..{len(self.task_names) - 1} ({self.task_names})"
                 )
             return task
+        if self._task_probs.ndim == 2:  # one distribution per row
+            return sample_row_tasks(self._task_probs[rows], self.rng)
         return self.draw_tasks(rows.numel())
 
 

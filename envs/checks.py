@@ -8,7 +8,14 @@ from collections.abc import Sequence
 
 import torch
 
-__all__ = ["check_batch_size", "check_probs", "sample_tasks", "check_discrete_action"]
+__all__ = [
+    "check_batch_size",
+    "check_probs",
+    "check_row_probs",
+    "sample_tasks",
+    "sample_row_tasks",
+    "check_discrete_action",
+]
 
 
 def check_batch_size(batch_size: int | Sequence[int] | torch.Size) -> torch.Size:
@@ -41,9 +48,35 @@ def check_probs(probs: torch.Tensor | Sequence[float], n: int, what: str) -> tor
     return p / p.sum()
 
 
+def check_row_probs(probs: torch.Tensor, rows: int, n: int, what: str) -> torch.Tensor:
+    """Validates one probability vector over ``n`` items per row, ``(rows, n)``, as
+    :func:`check_probs` each row (naming the first bad row); returns them normalised."""
+    p = torch.as_tensor(probs, dtype=torch.float32).detach()
+    if p.shape != (rows, n):
+        raise ValueError(
+            f"{what} of shape {tuple(p.shape)}: expected ({n},) for every row or ({rows}, {n}), "
+            "one distribution per row"
+        )
+    bad = ~torch.isfinite(p).all(1) | (p < 0).any(1) | ~(p.sum(1) > 0)
+    if bad.any():
+        i = int(bad.nonzero()[0])
+        raise ValueError(
+            f"{what}[{i}]={p[i].tolist()} is not a distribution: expected finite non-negative "
+            "weights with a positive sum in every row"
+        )
+    return p / p.sum(1, keepdim=True)
+
+
 def sample_tasks(probs: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
     """Draws ``n`` task indices from ``probs`` (on the generator's device)."""
     return torch.multinomial(probs, n, replacement=True, generator=generator)
+
+
+def sample_row_tasks(probs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Draws one task index per row of ``probs`` ``(N, n)``, each from its own row."""
+    if not probs.shape[0]:
+        return torch.zeros(0, dtype=torch.long, device=probs.device)
+    return torch.multinomial(probs, 1, generator=generator).reshape(-1)
 
 
 def check_discrete_action(

@@ -73,7 +73,7 @@ def finished_result(trainer: Trainer, path: Path) -> dict | None:
 
 
 def train_together(cfgs: list, run_dirs: list[Path], state_path: Path, seed: int = 0) -> list:
-    """The runs of ``cfgs`` (whole-episode recipes, one env config) as one population
+    """The runs of ``cfgs`` (one env config, one way of collecting) as one population
     (:func:`~torchrl_sketch.trainer.population.train_population`), each in its run folder as
     a job of :func:`main` would be: resumed from its checkpoint, its final evaluation and
     ``result.json`` written; runs already ended are left out. Returns the final completions."""

@@ -404,8 +404,8 @@ def test_the_bootstrap_intervals_are_the_same_on_every_aggregation():
 
 def test_population_trains_an_arms_seeds_together_and_a_rerun_resumes(tmp_path):
     """``--population``: fig4c's two seeds as one population (their worlds one batch), each in
-    its job's folder with its result file; a rerun leaves the ended runs as they are; the
-    improved recipe (slices, not whole episodes) is refused."""
+    its job's folder with its result file; a rerun leaves the ended runs as they are; runs
+    that collect in a thread beside the learner (``collector.overlap=true``) are refused."""
     threads = torch.get_num_threads()
     base = ["fig4c", "--recipe", "faithful", "--budget", "smoke", "--seeds", "0,1",
             "--population", "--root", str(tmp_path)]  # fmt: skip
@@ -423,8 +423,8 @@ def test_population_trains_an_arms_seeds_together_and_a_rerun_resumes(tmp_path):
         before = digest(runs / "modular_seed0")
         main(base)
         assert digest(runs / "modular_seed0") == before  # ended: left as it is
-        with pytest.raises(SystemExit, match="--population, arm modular: .*reset_finished=false"):
+        with pytest.raises(SystemExit, match="--population, arm modular: .*overlap=false"):
             main(["fig4c", "--budget", "smoke", "--seeds", "0,1", "--population", "--root",
-                  str(tmp_path / "fast")])  # fmt: skip
+                  str(tmp_path / "fast"), "collector.overlap=true"])  # fmt: skip
     finally:
         torch.set_num_threads(threads)

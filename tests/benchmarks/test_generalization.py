@@ -96,7 +96,8 @@ def test_the_faithful_full_budget_counts_the_authors_episodes():
 def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeypatch):
     """``--population``: the seeds' training phases as one population (the faithful recipe's
     whole episodes), then each seed's cells; a rerun of an interrupted evaluation trains
-    nothing more; the improved recipe (slices) is refused, naming why."""
+    nothing more; the improved recipe's slices train as a population too, and runs that
+    collect in a thread beside the learner are refused, naming why."""
     import generalization
     from generalization import main
 
@@ -139,8 +140,15 @@ def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeyp
                 k: v for k, v in rows[1][key].items() if k != "minutes"
             }
         monkeypatch.undo()
-        with pytest.raises(SystemExit, match="--population, modular: .*"):
-            main(["--budget", "smoke", "--agents", "modular", "--seeds", "0,1", "--population",
-                  "--out", str(tmp_path / "fast"), "--results", str(tmp_path / "fast_res"), *TINY])  # fmt: skip
+
+        def fast(name, *extra):
+            return ["--budget", "smoke", "--agents", "modular", "--seeds", "0,1", "--population",
+                    "--out", str(tmp_path / name), "--results", str(tmp_path / f"{name}_res"),
+                    *TINY, *extra]  # fmt: skip
+
+        sliced = main(fast("fast"))["modular"]  # the improved recipe's slices: a population too
+        assert [r["train"]["population"] for r in sliced] == [[0, 1], [0, 1]]
+        with pytest.raises(SystemExit, match="--population, modular: .*overlap=false"):
+            main(fast("overlap", "collector.overlap=true"))
     finally:
         torch.set_num_threads(threads)

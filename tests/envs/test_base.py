@@ -116,3 +116,37 @@ def test_the_task_distribution_is_shared_by_worlds_and_sketch_layers():
         assert holder.draw_tasks(5).tolist() == [n - 1] * 5
         with pytest.raises(ValueError, match="task_probs"):
             holder.task_probs = [1.0]
+
+
+def test_a_row_can_draw_its_task_from_its_own_distribution():
+    """``task_probs`` of shape ``(num_envs, n_tasks)``: each resetting row draws from its row
+    (a population's blocks, each with its run's curriculum); a saved state restores it."""
+    from torchrl_sketch import SketchEnv
+
+    sketch = SketchEnv(CraftEnv(batch_size=[6], seed=0))
+    n = len(sketch.task_names)
+    rows = torch.zeros(6, n)
+    rows[:3, 2] = 1.0
+    rows[3:, 5] = 3.0  # weights, normalised per row
+    sketch.task_probs = rows
+    assert sketch.task_probs.shape == (6, n) and sketch.task_probs[3, 5].item() == 1.0
+    for _ in range(3):
+        assert sketch.reset()["task"].tolist() == [2, 2, 2, 5, 5, 5]
+    mixed = torch.full((6, n), 1.0 / n)
+    sketch.task_probs = mixed
+    state = sketch.runtime_state()
+    first = sketch.reset()["task"].clone()
+    sketch.reset(restore=state)
+    assert sketch.task_probs.shape == (6, n)
+    assert torch.equal(sketch.reset()["task"], first)
+    assert sketch.tasks_for(torch.tensor([1, 4]), None).shape == (2,)
+    with pytest.raises(ValueError, match="one distribution per row"):
+        sketch.draw_tasks(3)
+    with pytest.raises(ValueError, match=r"task_probs of shape \(5, 10\)"):
+        sketch.task_probs = torch.ones(5, n)
+    bad = torch.ones(6, n)
+    bad[4] = 0.0
+    with pytest.raises(ValueError, match=r"task_probs\[4\]=\[0\.0"):
+        sketch.task_probs = bad
+    sketch.task_probs = [1.0] * n  # back to one distribution for every row
+    assert sketch.task_probs.shape == (n,) and sketch.draw_tasks(2).shape == (2,)

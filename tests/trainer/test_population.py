@@ -18,6 +18,7 @@ from torchrl_sketch.trainer import Trainer
 from torchrl_sketch.trainer.checkpoint import CheckpointError
 from torchrl_sketch.trainer.population import (
     PopulationCollector,
+    SlicePopulationCollector,
     fuse_actors,
     train_population,
 )
@@ -121,21 +122,33 @@ def _weights(trainer: Trainer) -> dict:
     return {k: v.clone() for k, v in trainer.policy.state_dict().items()}
 
 
-def test_population_resumes_exactly(tmp_path):
-    straight = [_trainer(s, tmp_path / f"a{s}", 4) for s in (0, 1)]
+def _oc_trainer(seed: int, run_dir, updates: int, *extra: str) -> Trainer:
+    """The option-critic's faithful config: slices of the running worlds
+    (``collector.mode=steps``), the paper's curriculum for it."""
+    return _trainer(seed, run_dir, updates, "agent=option_critic", "curriculum=no_length",
+                    *extra)  # fmt: skip
+
+
+@pytest.mark.parametrize("make", [_trainer, _oc_trainer], ids=["episodes", "slices"])
+def test_population_resumes_exactly(tmp_path, make):
+    straight = [make(s, tmp_path / f"a{s}", 4) for s in (0, 1)]
     out = train_population(straight, tmp_path / "a.pt", seed=7)
     assert [o["updates"] for o in out] == [4, 4]
-    first = [_trainer(s, tmp_path / f"b{s}", 2) for s in (0, 1)]
+    first = [make(s, tmp_path / f"b{s}", 2) for s in (0, 1)]
     train_population(first, tmp_path / "b.pt", seed=7)
-    resumed = [_trainer(s, tmp_path / f"b{s}", 4) for s in (0, 1)]
+    resumed = [make(s, tmp_path / f"b{s}", 4) for s in (0, 1)]
     assert [t.updates for t in resumed] == [2, 2]
     train_population(resumed, tmp_path / "b.pt", seed=7)
     for a, b in zip(straight, resumed):
         assert (a.updates, a.episodes, a.frames) == (b.updates, b.episodes, b.frames)
-        wa, wb = _weights(a), _weights(b)
-        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+        for part in ("policy", "critic"):
+            wa, wb = getattr(a, part).state_dict(), getattr(b, part).state_dict()
+            assert all(torch.equal(wa[k], wb[k]) for k in wa), part
     assert not all(torch.equal(v, _weights(straight[1])[k]) for k, v in
                    _weights(straight[0]).items() if k.endswith("w1"))  # fmt: skip
+    if make is _oc_trainer:  # slices: each run's batches are its 10 worlds x 10 steps
+        assert [o["frames"] for o in out] == [400, 400]
+        return
     # a checkpoint holds its run's weights alone (not the fused storage)
     assert (tmp_path / "a0" / "checkpoint.pt").stat().st_size < 1.5 * (
         sum(v.numel() * 4 for v in straight[0].policy.state_dict().values()) * 2 + 4e6
@@ -177,3 +190,83 @@ def test_a_run_that_ends_first_saves_its_last_update_at_once(tmp_path, monkeypat
                      tmp_path / "p.pt")  # fmt: skip
     assert seen and all(state == disk for state, disk in seen), seen
     assert seen[-1][0] == [3, 6]
+
+
+# ---------------------------------------------------------------------------- slices
+@pytest.mark.parametrize("fuse", [True, False])
+def test_a_slice_population_gives_each_run_its_block_of_every_slice(fuse):
+    env = _env()
+    actors = [_actor(env, 0, favourite=0), _actor(env, 1, favourite=2)]
+    probs = [torch.eye(len(env.task_names))[i] for i in (0, 3)]  # run 0: task 0, run 1: task 3
+    pop = SlicePopulationCollector(env, actors, frames_per_batch=N * 5, fuse=fuse, probs=probs)
+    assert (pop.fused is not None) == fuse
+    done = [0, 0]
+    for _ in range(4):  # 20 steps: every world's episode (12 steps, never a STOP) ends once
+        batches = pop.next_batches([0, 1], probs)
+        for s, favourite, task in ((0, 0, 0), (1, 2, 3)):
+            batch = batches[s]
+            assert batch.shape == (N, 5)  # what its own StepCollector of N worlds yields
+            assert (batch["action"] == favourite).all()  # acted with its own actor
+            assert (batch["task"] == task).all() and (batch["next", "task"] == task).all()
+            done[s] += int(batch["next", "done"].sum())
+    assert done == [N, N]
+    only = pop.next_batches([1], probs)  # run 0 has ended: its worlds step on, it takes none
+    assert list(only) == [1] and only[1].shape == (N, 5)
+
+
+def test_a_fused_option_critic_actor_is_each_runs_actor_on_its_rows():
+    from torchrl_sketch.trainer.builders import make_sketch_env
+    from torchrl_sketch.trainer.population import fuse_option_actors
+
+    runs = [_oc_trainer(s, None, 2) for s in (0, 1)]
+    actors = [t.actor for t in runs]
+    env = make_sketch_env(runs[0].cfg, 20, 3)
+    td = env.reset()
+    k = actors[0].policy.n_options
+    td["option"] = torch.arange(20) % (k + 1) - 1  # some rows start, others hold an option
+    greedy = set_exploration_type(ExplorationType.DETERMINISTIC)
+
+    def own(a, s):
+        with greedy:
+            return a(td[s * 10 : (s + 1) * 10].clone())
+
+    before = [own(a, s) for s, a in enumerate(actors)]
+    fused = fuse_option_actors(actors)
+    assert fused is not None and fused.runs == 2
+    with greedy:
+        out = fused(td.clone())
+    for key in ("option", "option_terminated", "action"):
+        assert torch.equal(out[key], torch.cat([b[key] for b in before])), key
+    torch.testing.assert_close(out["action_log_prob"],
+                               torch.cat([b["action_log_prob"] for b in before]))  # fmt: skip
+    for s, a in enumerate(actors):  # the runs' own forward is unchanged by the fusion
+        assert torch.equal(own(a, s)["action"], before[s]["action"])
+    with torch.no_grad():  # an optimizer's in-place step on run 1's intra-option heads
+        actors[1].policy.intra.b2[:, 1].add_(100.0)
+        actors[1].policy.termination.b2.fill_(-100.0)  # never terminates
+    with greedy:
+        moved = fused(td.clone())
+    held = td["option"][10:] >= 0
+    assert (moved["action"][10:] == 1).all()
+    assert torch.equal(moved["action"][:10], out["action"][:10])
+    assert torch.equal(moved["option"][10:][held], td["option"][10:][held])
+    with set_exploration_type(ExplorationType.RANDOM):  # sampling: one draw over all rows
+        sampled = fused(td.clone())
+    assert sampled["action"].shape == (20,) and (sampled["action_log_prob"] <= 0).all()
+    bad = td[:15].clone()
+    with pytest.raises(ValueError, match="2 runs got 15 rows"):
+        fused(bad)
+    assert fuse_option_actors([actors[0], _actor(env, 0)]) is None  # not all option-critics
+
+
+def test_a_population_refuses_runs_that_collect_differently():
+    mixed = [_oc_trainer(0, None, 2), _trainer(1, None, 2)]  # slices beside whole episodes
+    with pytest.raises(ValueError, match="every run on collector.mode=steps"):
+        train_population(mixed)
+    overlapping = [_trainer(s, None, 2, "collector.mode=steps", "loss.estimator=gae",
+                            "collector.overlap=true") for s in (0, 1)]  # fmt: skip
+    with pytest.raises(ValueError, match=r"OverlapCollector; .*collector.overlap=false"):
+        train_population(overlapping)
+    other = [_oc_trainer(0, None, 2), _oc_trainer(1, None, 2, "collector.frames_per_batch=200")]
+    with pytest.raises(ValueError, match="differ in their collection"):
+        train_population(other)

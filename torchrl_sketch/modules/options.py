@@ -191,6 +191,9 @@ class OptionCriticActor(TensorDictModuleBase):
             raise ValueError(f"eps={eps}: the option exploration rate must lie in [0, 1]")
         self.policy, self.eps = policy, float(eps)
         self._values = (values,)  # not a submodule: its parameters are the critic's
+        # several runs' actors in one (trainer/population.py): equal blocks of rows, block r
+        # through run r's networks (the stacks' symbol r, or r * n_options + option)
+        self.runs = 1
         self.in_keys = list(dict.fromkeys([*policy.feature_keys, *values.in_keys, "option"]))
         self.out_keys = ["option", "option_prev", "option_terminated", "action",
                          "action_log_prob"] + (["stop"] if policy.continuous else [])  # fmt: skip
@@ -206,20 +209,33 @@ class OptionCriticActor(TensorDictModuleBase):
         return (not self.policy.continuous and self.policy.sparse and net.sparse
                 and isinstance(net.encoding, TaskEncoding))  # fmt: skip
 
-    def _lean_parts(self, feats, task: torch.Tensor):
+    def _lean_parts(self, feats, task: torch.Tensor, run: torch.Tensor | None = None):
         """``beta_w(s)`` of every option and ``Q_Omega(s, . | task)``, ``(N, K)`` each, as
         :meth:`OptionPolicy.termination_probs` and :meth:`OptionValues.values` compute them,
         bit for bit, without the general modules' checks and reshapes (a collection step of
         100 worlds is mostly per-call overhead). The task's one-hot entry, which the general
         path appends after each row's last non-zero, is the last term of the same sum: its
-        weight row added after the kernel's sum of the features."""
+        weight row added after the kernel's sum of the features. ``run``: each row's run in
+        a fused actor (:attr:`runs` > 1), else None."""
         net = self.values.module
-        beta = torch.sigmoid(self.policy.termination.sparse_logits(*feats, None))
+        beta = torch.sigmoid(self.policy.termination.sparse_logits(*feats, run))
         task = task.reshape(-1).long()
         if task.numel() and (task.min() < 0 or task.max() >= net.encoding.n_tasks):
             raise ValueError(f"task indices must lie in 0..{net.encoding.n_tasks - 1}")
-        q = net.stack.sparse_logits(*feats, None, extra=net.stack.w1[0][net.in_dim + task])
+        w1 = net.stack.w1
+        extra = w1[0][net.in_dim + task] if run is None else w1[run, net.in_dim + task]
+        q = net.stack.sparse_logits(*feats, run, extra=extra)
         return beta, q
+
+    def _run_of_rows(self, n: int) -> torch.Tensor | None:
+        if self.runs == 1:
+            return None
+        if n % self.runs:
+            raise ValueError(
+                f"a fused actor of {self.runs} runs got {n} rows: expected equal blocks, one "
+                "per run"
+            )
+        return torch.arange(n, device=self.policy.termination.w1.device) // (n // self.runs)
 
     def get_dist(self, tensordict: TensorDictBase):
         """The action distribution of the rows' ``option`` entries (the options they ran)."""
@@ -233,8 +249,11 @@ class OptionCriticActor(TensorDictModuleBase):
         prev = tensordict.get("option").reshape(-1).long()
         n, k = prev.shape[0], policy.n_options
         lean = self._lean()
+        run = self._run_of_rows(n)
+        if run is not None and not lean:
+            raise ValueError("a fused option-critic actor needs the lean path (sparse, discrete)")
         if lean:
-            beta_all, q = self._lean_parts(feats, tensordict.get("task"))
+            beta_all, q = self._lean_parts(feats, tensordict.get("task"), run)
         else:
             beta_all, q = policy.termination_probs(feats), None
         beta = beta_all.gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
@@ -247,7 +266,8 @@ class OptionCriticActor(TensorDictModuleBase):
             best = torch.where(explore, torch.randint(k, (n,), device=best.device), best)
         option = torch.where(terminate, best, prev)
         if lean:  # the routed intra-option policy without its module's checks
-            dist = Categorical(logits=policy.intra.sparse_logits(*feats, option))
+            sym = option if run is None else option + run * k
+            dist = Categorical(logits=policy.intra.sparse_logits(*feats, sym))
         else:
             dist = policy.dist(feats, option)
         if policy.continuous:

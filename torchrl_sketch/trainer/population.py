@@ -1,4 +1,5 @@
-"""Several whole-episode runs stepped as one batch of worlds (a population).
+"""Several runs stepped as one batch of worlds (a population): whole-episode runs, or runs
+that train on slices of the running worlds (:class:`SlicePopulationCollector`).
 
 The faithful recipe collects whole episodes from 100 worlds in lockstep (arXiv 1611.01796, as
 the authors' trainer), and a step of 100 worlds costs hardly less than one of 300: the time
@@ -11,6 +12,12 @@ the rest discarded, its counters as that collector's. A round that a run does no
 holds enough, or it has finished) records nothing of its block. The runs share the worlds'
 and the sampling's random streams, so a run's random draws depend on its population; each
 run keeps its own policy, critic, optimizer, curriculum, evaluations and checkpoints.
+
+Runs that collect slices (``collector.mode=steps``: the option-critic's faithful config) share
+the worlds the same way: each step, block ``s`` acts with run ``s``'s actor and its resetting
+rows draw their tasks from run ``s``'s curriculum (the env's per-row ``task_probs``); each run
+trains on its block's slice, exactly the ``(n_envs, T)`` batch its own
+:class:`~torchrl_sketch.trainer.steps.StepCollector` would yield.
 
 :func:`train_population` trains a list of :class:`~torchrl_sketch.trainer.Trainer` this way;
 its state file (the shared worlds' and random streams' state) makes a resume exact.
@@ -27,26 +34,31 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
+from torchrl.envs.utils import ExplorationType
 
 from torchrl_sketch.trainer.checkpoint import CheckpointError
 from torchrl_sketch.trainer.episodes import EpisodeCollector, worlds_of
+from torchrl_sketch.trainer.steps import StepCollector
 
-__all__ = ["PopulationCollector", "PopulationMember", "fuse_actors", "train_population"]
+__all__ = [
+    "PopulationCollector",
+    "PopulationMember",
+    "SlicePopulationCollector",
+    "SlicePopulationMember",
+    "fuse_actors",
+    "fuse_option_actors",
+    "train_population",
+]
 
 
-class PopulationMember:
-    """Run ``s``'s view of a :class:`PopulationCollector`: after each batch, the counters that
-    an :class:`EpisodeCollector` sets (``env_steps``, ``episode_steps``, ``episodes``,
-    ``rounds``, ``discarded``, ``episode_ends``), for the run's trainer to read."""
+class SlicePopulationMember:
+    """Run ``s``'s stand-in collector in a :class:`SlicePopulationCollector`: its trainer
+    counts what each batch holds (``collector.mode=steps``), so there is nothing to count."""
+
+    source = "SlicePopulationCollector.next_batches, one slice"
 
     def __init__(self, index: int) -> None:
         self.index = index
-        self.next_traj = 0
-        self.episode_ends: TensorDictBase | None = None
-        self.clear()
-
-    def clear(self) -> None:
-        self.env_steps = self.episode_steps = self.episodes = self.rounds = self.discarded = 0
 
     def reset(self, **kwargs) -> None:
         """Nothing: the population restores its worlds (:func:`train_population`)."""
@@ -56,9 +68,26 @@ class PopulationMember:
 
     def __iter__(self):
         raise TypeError(
-            "a population member's batches come from PopulationCollector.next_batches, one "
-            "round of all the runs' worlds at a time"
+            f"a population member's batches come from {self.source} of all the runs' worlds "
+            "at a time"
         )
+
+
+class PopulationMember(SlicePopulationMember):
+    """Run ``s``'s view of a :class:`PopulationCollector`: after each batch, the counters that
+    an :class:`EpisodeCollector` sets (``env_steps``, ``episode_steps``, ``episodes``,
+    ``rounds``, ``discarded``, ``episode_ends``), for the run's trainer to read."""
+
+    source = "PopulationCollector.next_batches, one round"
+
+    def __init__(self, index: int) -> None:
+        super().__init__(index)
+        self.next_traj = 0
+        self.episode_ends: TensorDictBase | None = None
+        self.clear()
+
+    def clear(self) -> None:
+        self.env_steps = self.episode_steps = self.episodes = self.rounds = self.discarded = 0
 
 
 class PopulationCollector:
@@ -112,14 +141,7 @@ class PopulationCollector:
             for k in f.out_keys:
                 td.set(k, out.get(k))
             return td
-        # each actor sees its block's entries that it reads; their outputs go back into td
-        n, outs = self.n, []
-        for s, a in enumerate(self.actors):
-            block = {k: td.get(k)[s * n : (s + 1) * n] for k in a.in_keys}
-            outs.append(a(TensorDict(block, batch_size=[n], device=td.device)))
-        for k in self.actors[0].out_keys:
-            td.set(k, torch.cat([o.get(k) for o in outs], 0))
-        return td
+        return _act_by_blocks(self.actors, self.n, td)
 
     def _tasks(self, need: list[int], probs: Sequence[torch.Tensor]) -> torch.Tensor:
         n_tasks = len(self.env.task_names)
@@ -197,6 +219,154 @@ class PopulationCollector:
             m.next_traj = int(t)
 
 
+def _act_by_blocks(actors: Sequence, n: int, td: TensorDictBase) -> TensorDictBase:
+    """Each actor on its block of ``n`` rows (the entries it reads); outputs back into td."""
+    outs = []
+    for s, a in enumerate(actors):
+        block = {k: td.get(k)[s * n : (s + 1) * n] for k in a.in_keys}
+        outs.append(a(TensorDict(block, batch_size=[n], device=td.device)))
+    for k in actors[0].out_keys:
+        td.set(k, torch.cat([o.get(k) for o in outs], 0))
+    return td
+
+
+class SlicePopulationCollector:
+    """Slices of ``len(actors)`` runs over one env of ``len(actors) * n_envs`` worlds: each
+    batch, ``T = frames_per_batch / n_envs`` steps of every world (a
+    :class:`~torchrl_sketch.trainer.steps.StepCollector` over all of them); block ``s`` acts
+    with ``actors[s]``, and its resetting rows draw their tasks from ``probs[s]`` (the env's
+    per-row ``task_probs``). Run ``s``'s batch is its block of the slice, ``(n_envs, T)``.
+
+    Args:
+        env: a batched sketch env, one batch dimension, ``n_envs`` rows per actor.
+        actors: each run's actor.
+        frames_per_batch: each run's transitions per batch (a multiple of ``n_envs``).
+        exclude: entries left out of the batches (:class:`StepCollector`'s).
+        fuse: act with one forward of all the rows where the actors allow it
+            (:func:`fuse_actors`, :func:`fuse_option_actors`) instead of one per run.
+        exploration_type: the actors' interaction mode (:class:`StepCollector`'s).
+        probs: each run's task distribution for the worlds' first episodes (default: the
+            env's own); later ones follow :meth:`next_batches`' ``probs``.
+    """
+
+    def __init__(self, env, actors: Sequence, frames_per_batch: int, exclude=(),
+                 fuse: bool = True, exploration_type=ExplorationType.RANDOM,
+                 probs: Sequence[torch.Tensor] | None = None) -> None:  # fmt: skip
+        rows, S = worlds_of(env, "SlicePopulationCollector"), len(actors)
+        if S < 1 or rows % S:
+            raise ValueError(
+                f"SlicePopulationCollector: {rows} worlds for {S} actors; expected a positive "
+                "number of actors dividing the env's batch (n_envs worlds per run)"
+            )
+        self.env, self.actors, self.n = env, list(actors), rows // S
+        if int(frames_per_batch) < 1 or int(frames_per_batch) % self.n:
+            raise ValueError(
+                f"frames_per_batch={frames_per_batch} must be a positive multiple of each run's "
+                f"{self.n} worlds"
+            )
+        self.frames_per_batch = int(frames_per_batch)
+        self.members = [SlicePopulationMember(s) for s in range(S)]
+        self.fused, self._symbol_offset = None, None
+        if fuse:
+            self.fused = fuse_option_actors(self.actors)
+            if self.fused is None and (plain := fuse_actors(self.actors)) is not None:
+                per = self.actors[0].module[0].stack.n_symbols
+                self.fused = plain
+                self._symbol_offset = (torch.arange(rows, device=env.device) // self.n) * per
+        if probs is not None:  # the first episodes' tasks, as each run's own collector's
+            self._set_probs(probs)
+        self.inner = StepCollector(env, self._act, S * self.frames_per_batch, exclude=exclude,
+                                   exploration_type=exploration_type)  # fmt: skip
+
+    def _set_probs(self, probs: Sequence[torch.Tensor]) -> None:
+        if len(probs) != len(self.actors):
+            raise ValueError(f"{len(probs)} task distributions for {len(self.actors)} runs")
+        n = self.n
+        self.env.task_probs = torch.cat([
+            torch.as_tensor(p).detach().float().to(self.env.device).reshape(1, -1).expand(n, -1)
+            for p in probs
+        ])  # fmt: skip
+
+    def _act(self, td: TensorDictBase) -> TensorDictBase:
+        f = self.fused
+        if f is None:
+            return _act_by_blocks(self.actors, self.n, td)
+        inputs = {k: td.get(k) for k in f.in_keys}
+        if self._symbol_offset is not None:  # a sketch policy: each row's symbol in its run's
+            inputs["symbol"] = inputs["symbol"] + self._symbol_offset.view_as(inputs["symbol"])
+        out = f(TensorDict(inputs, batch_size=td.batch_size, device=td.device))
+        for k in f.out_keys:
+            td.set(k, out.get(k))
+        return td
+
+    def next_batches(self, active: Sequence[int], probs: Sequence[torch.Tensor]) -> dict:
+        """The next slice of every world; returns ``{s: run s's block}`` for ``s`` in
+        ``active`` (views of the collector's buffer, overwritten by the next call). The runs
+        not in ``active`` (finished) step on with their actors and take nothing."""
+        n = self.n
+        self._set_probs(probs)
+        buf = self.inner.next_batch()
+        return {int(s): buf[int(s) * n : (int(s) + 1) * n] for s in active}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"env": self.env.runtime_state(), "torch_rng": torch.get_rng_state()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.inner.reset(restore=state["env"])
+        torch.set_rng_state(state["torch_rng"])
+
+
+def _fuse_stacks(stacks: Sequence, fused_stack) -> None:
+    """Moves the parameters of ``stacks`` (one shape) into ``fused_stack`` (a copy of the
+    first), as blocks of ``len(stacks) * n_symbols`` symbols: each stack's parameters become
+    views of its block (their values, gradients and optimizers untouched)."""
+    per = stacks[0].n_symbols
+    with torch.no_grad():
+        for name in ("w1", "b1", "w2", "b2"):
+            big = torch.cat([getattr(st, name).detach() for st in stacks], 0)
+            for s, st in enumerate(stacks):
+                getattr(st, name).data = big[s * per : (s + 1) * per]
+            setattr(fused_stack, name, nn.Parameter(big, requires_grad=False))
+    fused_stack.n_symbols = len(stacks) * per
+    fused_stack.frozen = torch.zeros(fused_stack.n_symbols, dtype=torch.bool,
+                                     device=fused_stack.frozen.device)  # fmt: skip
+
+
+def fuse_option_actors(actors: Sequence):
+    """One :class:`~torchrl_sketch.modules.OptionCriticActor` that computes each run's actor
+    on its block of rows, or ``None`` where the actors are not all option-critic actors of one
+    shape on the lean path (sparse features, discrete actions; see :func:`fuse_actors` for
+    how the parameters are shared). Its termination and option-value stacks hold one symbol
+    per run, its intra-option stack ``runs x K`` symbols; the random draws are those of one
+    actor over all the rows."""
+    from torchrl_sketch.modules.options import OptionCriticActor
+    from torchrl_sketch.modules.policy import SubpolicyStack
+
+    def stacks(a):
+        return (a.policy.termination, a.policy.intra, a.values.module.stack)
+
+    def shape(a):
+        if type(a) is not OptionCriticActor or not a._lean() or a.runs != 1:
+            return None
+        if any(type(st) is not SubpolicyStack for st in stacks(a)):
+            return None
+        return (a.eps, a.policy.n_options, a.values.module.encoding.n_tasks,
+                tuple(a.in_keys), tuple(a.out_keys),
+                *((st.n_symbols, st.in_dim, st.n_actions, st.hidden, st.first_layer,
+                   st.w1.device) for st in stacks(a)))  # fmt: skip
+
+    shapes = {shape(a) for a in actors}
+    if None in shapes or len(shapes) != 1:
+        return None
+    first = actors[0]
+    policy, values = deepcopy(first.policy), deepcopy(first.values)
+    fused = OptionCriticActor(policy, values, first.eps)
+    for i, fst in enumerate(stacks(fused)):
+        _fuse_stacks([stacks(a)[i] for a in actors], fst)
+    fused.runs = len(actors)
+    return fused
+
+
 def fuse_actors(actors: Sequence):
     """One actor that computes each run's actor on its rows, or ``None`` where the actors are
     not all :class:`CategoricalActor` over a plain :class:`SketchPolicy` of the same shape.
@@ -221,35 +391,34 @@ def fuse_actors(actors: Sequence):
     shapes = {shape(a) for a in actors}
     if None in shapes or len(shapes) != 1:
         return None
-    stacks = [a.module[0].stack for a in actors]
     fused = deepcopy(actors[0])
-    fst, per = fused.module[0].stack, stacks[0].n_symbols
-    with torch.no_grad():
-        for name in ("w1", "b1", "w2", "b2"):
-            big = torch.cat([getattr(st, name).detach() for st in stacks], 0)
-            for s, st in enumerate(stacks):
-                getattr(st, name).data = big[s * per : (s + 1) * per]
-            setattr(fst, name, nn.Parameter(big, requires_grad=False))
-    fst.n_symbols = len(actors) * per
-    fst.frozen = torch.zeros(fst.n_symbols, dtype=torch.bool, device=fst.frozen.device)
+    _fuse_stacks([a.module[0].stack for a in actors], fused.module[0].stack)
     fused.module[0].symbols = [f"{s}:{b}" for s in range(len(actors))
                                for b in fused.module[0].symbols]  # fmt: skip
     return fused
 
 
-def _check_members(trainers: Sequence) -> EpisodeCollector:
+def _check_members(trainers: Sequence):
+    """The first run's collector, after checking that every run collects alike: whole
+    episodes (``collector.mode=episodes``, ``reset_finished=false``) or slices
+    (``collector.mode=steps`` without the overlap), with the same settings and env config."""
     if not trainers:
         raise ValueError("train_population: no trainers")
     first = trainers[0]
+    kind = type(first.collector)
     for t in trainers:
         col = t.collector
-        if not isinstance(col, EpisodeCollector) or col.reset_finished:
+        episodes = isinstance(col, EpisodeCollector) and not col.reset_finished
+        if not (episodes or type(col) is StepCollector) or type(col) is not kind:
+            what = type(col).__name__ + (" (reset_finished=True)" if isinstance(
+                col, EpisodeCollector) and col.reset_finished else "")  # fmt: skip
             raise ValueError(
-                f"train_population: the run of seed {t.seed} collects with "
-                f"{type(col).__name__}{'' if not isinstance(col, EpisodeCollector) else ' (reset_finished=True)'};"
-                " a population needs collector.mode=episodes with collector.reset_finished=false"
-            )  # fmt: skip
-        same = ("frames_per_batch", "gamma", "max_steps", "return_key", "exploration_type")
+                f"train_population: the run of seed {t.seed} collects with {what}; a population "
+                "needs every run on collector.mode=episodes with collector.reset_finished=false, "
+                "or every run on collector.mode=steps (collector.overlap=false)"
+            )
+        same = (("frames_per_batch", "gamma", "max_steps", "return_key", "exploration_type")
+                if episodes else ("frames_per_batch", "exploration_type"))  # fmt: skip
         diff = [k for k in same if getattr(col, k) != getattr(first.collector, k)]
         if diff or t.cfg.env != first.cfg.env or col.n_envs != first.collector.n_envs:
             raise ValueError(
@@ -262,8 +431,9 @@ def _check_members(trainers: Sequence) -> EpisodeCollector:
 
 def train_population(trainers: Sequence, state_path: str | Path | None = None,
                      seed: int = 0) -> list[dict[str, Any]]:  # fmt: skip
-    """Trains ``trainers`` (whole-episode runs of one env config, each resumed from its own
-    checkpoint where it has one) as one population; returns each one's :meth:`train` summary.
+    """Trains ``trainers`` (runs of one env config and one way of collecting, whole episodes or
+    slices; each resumed from its own checkpoint where it has one) as one population; returns
+    each one's :meth:`train` summary.
 
     ``state_path`` holds the shared worlds' and random streams' state, written whenever the
     runs write their checkpoints; a population resumes exactly from it and the runs'
@@ -273,9 +443,15 @@ def train_population(trainers: Sequence, state_path: str | Path | None = None,
 
     col = _check_members(trainers)
     env = make_sketch_env(trainers[0].cfg, len(trainers) * col.n_envs, seed)
-    pop = PopulationCollector(env, [t.actor for t in trainers], col.frames_per_batch, col.gamma,
-                              col.max_steps, col.return_key, col.exploration_type, seed,
-                              exclude=trainers[0].unread_entries)  # fmt: skip
+    actors, exclude = [t.actor for t in trainers], trainers[0].unread_entries
+    if isinstance(col, StepCollector):
+        pop = SlicePopulationCollector(env, actors, col.frames_per_batch, exclude=exclude,
+                                       exploration_type=col.exploration_type,
+                                       probs=[t.env.task_probs for t in trainers])  # fmt: skip
+    else:
+        pop = PopulationCollector(env, actors, col.frames_per_batch, col.gamma, col.max_steps,
+                                  col.return_key, col.exploration_type, seed,
+                                  exclude=exclude)  # fmt: skip
     path = None if state_path is None else Path(state_path)
     if path is not None and path.is_file():
         state = torch.load(path, weights_only=False)
