@@ -178,18 +178,20 @@ def test_adaptation_trains_new_option_values_over_the_sources_frozen_options(tmp
         Trainer(cfg(agent={"name": "option_critic", "source": source, "n_options": 3}))
 
 
+@pytest.mark.parametrize("layer", ["sparse", "dense"])
 @pytest.mark.parametrize("greedy", [False, True])
-def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, monkeypatch):
-    # the actor's collection step over the world's non-zeros skips the general modules'
-    # checks: the same options, terminations, actions and log-probabilities from the same
-    # random draws
+def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, layer, monkeypatch):
+    # the actor's collection step (over the world's non-zeros, or over dense features)
+    # skips the general modules' checks: the same options, terminations, actions and
+    # log-probabilities from the same random draws
     from tensordict.nn import InteractionType, set_interaction_type
 
     from torchrl_sketch.modules.options import OptionCriticActor
 
-    t = Trainer(cfg(agent={"name": "option_critic", "first_layer": "sparse"}))
+    t = Trainer(cfg(agent={"name": "option_critic", "first_layer": layer}))
     actor = t.actor
-    assert actor._lean()
+    name = "_lean" if layer == "sparse" else "_dense_lean"
+    assert getattr(actor, name)() and actor._lean() == (layer == "sparse")
     td = t.env.reset()
     for _ in range(5):  # options in force, some rows at an episode's start (option -1)
         _, td = t.env.step_and_maybe_reset(actor(td))
@@ -197,7 +199,7 @@ def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, monkeyp
     mode = InteractionType.DETERMINISTIC if greedy else InteractionType.RANDOM
     outs = []
     for lean in (True, False):
-        monkeypatch.setattr(OptionCriticActor, "_lean", lambda self, lean=lean: lean)
+        monkeypatch.setattr(OptionCriticActor, name, lambda self, lean=lean: lean)
         torch.manual_seed(11)
         with set_interaction_type(mode):
             outs.append(actor(td.clone()))
@@ -207,6 +209,6 @@ def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, monkeyp
     assert (outs[0]["option_terminated"] & (outs[0]["option_prev"] >= 0)).any()
     bad = td.clone()
     bad["task"][0] = 99
-    monkeypatch.setattr(OptionCriticActor, "_lean", lambda self: True)
+    monkeypatch.setattr(OptionCriticActor, name, lambda self: True)
     with pytest.raises(ValueError, match="task indices must lie in 0..9"):
         actor(bad)

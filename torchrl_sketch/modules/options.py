@@ -34,6 +34,7 @@ from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpoli
 from torchrl_sketch.modules.joint import JointNet
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SubpolicyStack
+from torchrl_sketch.modules.routed import grouped
 from torchrl_sketch.modules.sparse import feature_keys
 
 __all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
@@ -227,6 +228,23 @@ class OptionCriticActor(TensorDictModuleBase):
         q = net.stack.sparse_logits(*feats, run, extra=extra)
         return beta, q
 
+    def _dense_lean(self) -> bool:
+        """Whether :meth:`_dense_parts` applies: discrete options and option values over dense
+        features (no running statistics), with the task as the values' encoding."""
+        net = self.values.module
+        return (not self.policy.continuous and not self.policy.sparse and not net.sparse
+                and net.norm is None and isinstance(net.encoding, TaskEncoding))  # fmt: skip
+
+    def _dense_parts(self, x: torch.Tensor, task: torch.Tensor):
+        """:meth:`_lean_parts` for dense features ``x`` ``(N, in_dim)``: the one-symbol
+        stacks' MLPs called straight, the same products on the same rows as the general
+        modules' (their checks and their grouping of rows by symbol left out)."""
+        net = self.values.module
+        beta = torch.sigmoid(self.policy.termination.dense_mlp(x, 0))
+        index, value = net.encoding.index(task)
+        one_hot = x.new_zeros(x.shape[0], net.encoding.dim).scatter_add_(1, index, value)
+        return beta, net.stack.dense_mlp(torch.cat([x, one_hot], 1), 0)
+
     def _run_of_rows(self, n: int) -> torch.Tensor | None:
         if self.runs == 1:
             return None
@@ -249,11 +267,15 @@ class OptionCriticActor(TensorDictModuleBase):
         prev = tensordict.get("option").reshape(-1).long()
         n, k = prev.shape[0], policy.n_options
         lean = self._lean()
+        dense = not lean and self._dense_lean()
         run = self._run_of_rows(n)
         if run is not None and not lean:
             raise ValueError("a fused option-critic actor needs the lean path (sparse, discrete)")
         if lean:
             beta_all, q = self._lean_parts(feats, tensordict.get("task"), run)
+        elif dense:
+            x = feats[0].float()
+            beta_all, q = self._dense_parts(x, tensordict.get("task"))
         else:
             beta_all, q = policy.termination_probs(feats), None
         beta = beta_all.gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
@@ -268,6 +290,8 @@ class OptionCriticActor(TensorDictModuleBase):
         if lean:  # the routed intra-option policy without its module's checks
             sym = option if run is None else option + run * k
             dist = Categorical(logits=policy.intra.sparse_logits(*feats, sym))
+        elif dense:
+            dist = Categorical(logits=grouped(x, option, k, policy.intra.dense_mlp))
         else:
             dist = policy.dist(feats, option)
         if policy.continuous:

@@ -98,13 +98,14 @@ class SubpolicyStack(RoutedStack):
             logits = self.sparse_logits(*features, sym)
         else:
             x = features[0].reshape(-1, self.in_dim).float()
-
-            def mlp(xs: torch.Tensor, s: int) -> torch.Tensor:
-                h = torch.relu(torch.addmm(self.b1[s], xs, self.w1[s]))
-                return torch.addmm(self.b2[s], h, self.w2[s])
-
-            logits = grouped(x, sym, self.n_symbols, mlp)
+            logits = grouped(x, sym, self.n_symbols, self.dense_mlp)
         return logits.view(*batch, self.n_actions)
+
+    def dense_mlp(self, x: torch.Tensor, s: int) -> torch.Tensor:
+        """Symbol ``s``'s MLP on dense rows ``x`` ``(N, in_dim)``, unchecked: logits ``(N,
+        n_actions)``."""
+        h = torch.relu(torch.addmm(self.b1[s], x, self.w1[s]))
+        return torch.addmm(self.b2[s], h, self.w2[s])
 
     def sparse_logits(
         self,
