@@ -155,6 +155,32 @@ def test_population_resumes_exactly(tmp_path, make):
     )
 
 
+def test_a_stop_between_the_checkpoints_and_the_state_file_resumes_from_the_previous_ones(
+    tmp_path, capsys
+):
+    """A process stopped after its runs wrote their checkpoints and before the population's
+    state file: the runs ahead of the state file resume from their previous checkpoints,
+    exactly as the straight run went on."""
+    import shutil
+
+    straight = [_trainer(s, tmp_path / f"a{s}", 6) for s in (0, 1)]
+    train_population(straight, tmp_path / "a.pt", seed=7)
+    train_population([_trainer(s, tmp_path / f"b{s}", 2) for s in (0, 1)], tmp_path / "b.pt", 7)
+    shutil.copy(tmp_path / "b.pt", tmp_path / "b_at_2.pt")
+    train_population([_trainer(s, tmp_path / f"b{s}", 4) for s in (0, 1)], tmp_path / "b.pt", 7)
+    # the stop: run 0 wrote its checkpoint at 4, run 1 did not, the state file stayed at 2
+    shutil.copy(tmp_path / "b_at_2.pt", tmp_path / "b.pt")
+    shutil.copy(tmp_path / "b1" / "checkpoint.prev.pt", tmp_path / "b1" / "checkpoint.pt")
+    resumed = [_trainer(s, tmp_path / f"b{s}", 6) for s in (0, 1)]
+    assert [t.updates for t in resumed] == [4, 2]
+    train_population(resumed, tmp_path / "b.pt", seed=7)
+    assert "seed 0 resumes from" in capsys.readouterr().err
+    for a, b in zip(straight, resumed):
+        assert (a.updates, a.episodes, a.frames) == (b.updates, b.episodes, b.frames)
+        wa, wb = _weights(a), _weights(b)
+        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
 def test_population_refuses_what_it_cannot_share(tmp_path):
     resetting = [_trainer(0, None, 2), _trainer(1, None, 2, "collector.reset_finished=true")]
     with pytest.raises(ValueError, match="reset_finished=false"):

@@ -455,6 +455,7 @@ def train_population(trainers: Sequence, state_path: str | Path | None = None,
     path = None if state_path is None else Path(state_path)
     if path is not None and path.is_file():
         state = torch.load(path, weights_only=False)
+        _step_back(trainers, state["updates"])
         if state["updates"] != [t.updates for t in trainers]:
             raise CheckpointError(
                 f"population state {str(path)!r} was written at updates {state['updates']}, "
@@ -508,6 +509,32 @@ def train_population(trainers: Sequence, state_path: str | Path | None = None,
         for t, c in zip(trainers, own):
             t.collector = c
     return summaries
+
+
+def _step_back(trainers: Sequence, updates: Sequence[int]) -> None:
+    """Resumes from its previous checkpoint each run whose latest one is a save ahead of the
+    population's state file: a process stopped between the runs' checkpoints and the state
+    file (written right after them) leaves them so, and the previous checkpoints are from the
+    state file's moment."""
+    import sys
+
+    from torchrl_sketch.trainer.checkpoint import previous_path
+
+    for t, want in zip(trainers, updates):
+        if t.updates == want or t.last_good is None:
+            continue
+        prev = previous_path(t.last_good)
+        if not prev.is_file():
+            continue
+        try:
+            at = torch.load(prev, weights_only=True, map_location="cpu")["counters"]["updates"]
+        except Exception:  # damaged or not a checkpoint: the mismatch is reported as it is
+            continue
+        if at == want:
+            t.load_checkpoint(prev)
+            print(f"population: the run of seed {t.seed} resumes from {str(prev)!r} (update "
+                  f"{want}): the population's state file predates its latest checkpoint",
+                  file=sys.stderr)  # fmt: skip
 
 
 def _save(path: Path, pop: PopulationCollector, trainers: Sequence) -> None:
