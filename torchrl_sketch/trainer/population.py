@@ -16,8 +16,9 @@ run keeps its own policy, critic, optimizer, curriculum, evaluations and checkpo
 Runs that collect slices (``collector.mode=steps``: the option-critic's faithful config) share
 the worlds the same way: each step, block ``s`` acts with run ``s``'s actor and its resetting
 rows draw their tasks from run ``s``'s curriculum (the env's per-row ``task_probs``); each run
-trains on its block's slice, exactly the ``(n_envs, T)`` batch its own
-:class:`~torchrl_sketch.trainer.steps.StepCollector` would yield.
+trains on its block's slice: the ``(n_envs, T)`` batch its own
+:class:`~torchrl_sketch.trainer.steps.StepCollector` would yield, in distribution (the random
+draws are the population's).
 
 :func:`train_population` trains a list of :class:`~torchrl_sketch.trainer.Trainer` this way;
 its state file (the shared worlds' and random streams' state) makes a resume exact.
