@@ -212,3 +212,26 @@ def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, layer, 
     monkeypatch.setattr(OptionCriticActor, name, lambda self: True)
     with pytest.raises(ValueError, match="task indices must lie in 0..9"):
         actor(bad)
+
+
+@pytest.mark.parametrize("layer", ["sparse", "dense"])
+def test_the_returns_through_the_lean_paths_equal_the_modules_bit_for_bit(layer, monkeypatch):
+    # the returns' terminations and option values, on the batch's rows and their next states,
+    # through the actor's lean paths and through the general modules
+    from torchrl_sketch.modules.options import OptionCriticActor
+
+    t = Trainer(cfg(agent={"name": "option_critic", "first_layer": layer}, env={"max_steps": 8}))
+    for _ in range(2):  # options in force, terminations, episode ends within the batch
+        t.train_step(next(iter(t.collector)), t.begin_training())
+    batch = next(iter(t.collector)).clone()
+    outs = []
+    for lean in (True, False):
+        monkeypatch.setattr(
+            OptionCriticActor, "_lean", lambda self, on=lean: on and self.policy.sparse
+        )
+        monkeypatch.setattr(OptionCriticActor, "_dense_lean",
+                            lambda self, on=lean: on and not self.policy.sparse)  # fmt: skip
+        outs.append(t.loss.value_estimator(batch.clone()))
+    for key in ("value_target", "advantage"):
+        assert torch.equal(outs[0][key], outs[1][key]), key
+    assert (batch["next", "done"].any()) and outs[0]["advantage"].abs().sum() > 0

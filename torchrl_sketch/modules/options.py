@@ -245,6 +245,21 @@ class OptionCriticActor(TensorDictModuleBase):
         one_hot = x.new_zeros(x.shape[0], net.encoding.dim).scatter_add_(1, index, value)
         return beta, net.stack.dense_mlp(torch.cat([x, one_hot], 1), 0)
 
+    def step_parts(self, td: TensorDictBase, terminations: bool = True):
+        """``beta_w(s)`` of every option (None without ``terminations``) and ``Q_Omega(s, . |
+        task)`` of ``td``'s rows, ``(N, K)`` each: through the lean paths where they apply
+        (the same bits as the general modules), else the general modules."""
+        policy = self.policy
+        feats = policy.features(td)
+        if self._lean():
+            beta, q = self._lean_parts(feats, td.get("task"))
+        elif self._dense_lean():
+            beta, q = self._dense_parts(feats[0].float(), td.get("task"))
+        else:
+            beta = policy.termination_probs(feats) if terminations else None
+            q = self.values.values(td)
+        return (beta if terminations else None), q
+
     def _run_of_rows(self, n: int) -> torch.Tensor | None:
         if self.runs == 1:
             return None

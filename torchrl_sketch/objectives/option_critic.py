@@ -49,9 +49,15 @@ class _OptionReturns:
         envs, steps = batch.shape
         option = batch.get(keys.option).reshape(-1, 1).long()
         nxt = batch.get("next")
-        q_next = loss.critic_network.values(nxt)
-        policy = loss.actor_network.policy
-        beta = policy.termination_probs(policy.features(nxt)).gather(1, option).squeeze(1)
+        actor = loss.actor_network
+        if actor.values is loss.critic_network:  # the actor's lean paths: the same bits
+            beta_all, q_next = actor.step_parts(nxt)
+            q_now_all = actor.step_parts(batch, terminations=False)[1]
+        else:
+            q_next = loss.critic_network.values(nxt)
+            beta_all = actor.policy.termination_probs(actor.policy.features(nxt))
+            q_now_all = loss.critic_network.values(batch)
+        beta = beta_all.gather(1, option).squeeze(1)
         arrive = (1 - beta) * q_next.gather(1, option).squeeze(1) + beta * q_next.max(-1).values
         arrive = arrive.reshape(envs, steps)
         reward = nxt.get(keys.reward).reshape(envs, steps).float()
@@ -62,7 +68,7 @@ class _OptionReturns:
         for t in range(steps - 1, -1, -1):
             ahead = torch.where(done[:, t], arrive[:, t], after) if t < steps - 1 else after
             after = returns[:, t] = reward[:, t] + loss.gamma * (~terminated[:, t]) * ahead
-        q_now = loss.critic_network.values(batch).gather(1, option).squeeze(1)
+        q_now = q_now_all.gather(1, option).squeeze(1)
         batch.set(keys.value_target, returns)
         batch.set(keys.advantage, returns - q_now.reshape(envs, steps))
         return batch
