@@ -210,16 +210,19 @@ class OptionCriticActor(TensorDictModuleBase):
         return (not self.policy.continuous and self.policy.sparse and net.sparse
                 and isinstance(net.encoding, TaskEncoding))  # fmt: skip
 
-    def _lean_parts(self, feats, task: torch.Tensor, run: torch.Tensor | None = None):
+    def _lean_parts(self, feats, task: torch.Tensor, run: torch.Tensor | None = None,
+                    terminations: bool = True):  # fmt: skip
         """``beta_w(s)`` of every option and ``Q_Omega(s, . | task)``, ``(N, K)`` each, as
         :meth:`OptionPolicy.termination_probs` and :meth:`OptionValues.values` compute them,
         bit for bit, without the general modules' checks and reshapes (a collection step of
         100 worlds is mostly per-call overhead). The task's one-hot entry, which the general
         path appends after each row's last non-zero, is the last term of the same sum: its
         weight row added after the kernel's sum of the features. ``run``: each row's run in
-        a fused actor (:attr:`runs` > 1), else None."""
+        a fused actor (:attr:`runs` > 1), else None; without ``terminations``, ``beta`` is
+        None (not computed)."""
         net = self.values.module
-        beta = torch.sigmoid(self.policy.termination.sparse_logits(*feats, run))
+        beta = (torch.sigmoid(self.policy.termination.sparse_logits(*feats, run))
+                if terminations else None)  # fmt: skip
         task = task.reshape(-1).long()
         if task.numel() and (task.min() < 0 or task.max() >= net.encoding.n_tasks):
             raise ValueError(f"task indices must lie in 0..{net.encoding.n_tasks - 1}")
@@ -235,12 +238,12 @@ class OptionCriticActor(TensorDictModuleBase):
         return (not self.policy.continuous and not self.policy.sparse and not net.sparse
                 and net.norm is None and isinstance(net.encoding, TaskEncoding))  # fmt: skip
 
-    def _dense_parts(self, x: torch.Tensor, task: torch.Tensor):
+    def _dense_parts(self, x: torch.Tensor, task: torch.Tensor, terminations: bool = True):
         """:meth:`_lean_parts` for dense features ``x`` ``(N, in_dim)``: the one-symbol
         stacks' MLPs called straight, the same products on the same rows as the general
         modules' (their checks and their grouping of rows by symbol left out)."""
         net = self.values.module
-        beta = torch.sigmoid(self.policy.termination.dense_mlp(x, 0))
+        beta = torch.sigmoid(self.policy.termination.dense_mlp(x, 0)) if terminations else None
         index, value = net.encoding.index(task)
         one_hot = x.new_zeros(x.shape[0], net.encoding.dim).scatter_add_(1, index, value)
         return beta, net.stack.dense_mlp(torch.cat([x, one_hot], 1), 0)
@@ -252,13 +255,11 @@ class OptionCriticActor(TensorDictModuleBase):
         policy = self.policy
         feats = policy.features(td)
         if self._lean():
-            beta, q = self._lean_parts(feats, td.get("task"))
-        elif self._dense_lean():
-            beta, q = self._dense_parts(feats[0].float(), td.get("task"))
-        else:
-            beta = policy.termination_probs(feats) if terminations else None
-            q = self.values.values(td)
-        return (beta if terminations else None), q
+            return self._lean_parts(feats, td.get("task"), terminations=terminations)
+        if self._dense_lean():
+            return self._dense_parts(feats[0].float(), td.get("task"), terminations)
+        beta = policy.termination_probs(feats) if terminations else None
+        return beta, self.values.values(td)
 
     def _run_of_rows(self, n: int) -> torch.Tensor | None:
         if self.runs == 1:

@@ -28,17 +28,16 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from copy import deepcopy
 from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torch import nn
+from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType
 
 from torchrl_sketch.trainer.checkpoint import CheckpointError
 from torchrl_sketch.trainer.episodes import EpisodeCollector, worlds_of
+from torchrl_sketch.trainer.fused import BlockActor, fuse_actors, fuse_option_actors
 from torchrl_sketch.trainer.steps import StepCollector
 
 __all__ = [
@@ -50,6 +49,17 @@ __all__ = [
     "fuse_option_actors",
     "train_population",
 ]
+
+
+def _rows_per_run(env, runs: int, who: str) -> int:
+    """The worlds of ``env`` per run (its batch split in ``runs`` equal blocks)."""
+    rows = worlds_of(env, who)
+    if runs < 1 or rows % runs:
+        raise ValueError(
+            f"{who}: {rows} worlds for {runs} actors; expected a positive number of actors "
+            "dividing the env's batch (n_envs worlds per run)"
+        )
+    return rows // runs
 
 
 class SlicePopulationMember:
@@ -103,46 +113,30 @@ class PopulationCollector:
             reset within a round (``reset_finished=False``: a block's task draws are its run's).
         seed: seeds the task draws.
         exclude: entries left out of the batches (:class:`EpisodeCollector`'s).
-        fuse: where every actor is a :class:`~torchrl_sketch.modules.CategoricalActor` over a
-            :class:`~torchrl_sketch.modules.SketchPolicy` of one shape, act with one forward of
-            all the rows (:func:`fuse_actors`) instead of one per run.
+        fuse: act with one forward of all the rows where the actors allow it
+            (:class:`~torchrl_sketch.trainer.fused.BlockActor`) instead of one call per run.
     """
 
     def __init__(self, env, actors: Sequence, frames_per_batch: int, gamma: float = 0.9,
                  max_steps: int | None = None, return_key="value_target",
                  exploration_type=None, seed: int = 0, fuse: bool = True,
                  exclude=()) -> None:  # fmt: skip
-        rows, S = worlds_of(env, "PopulationCollector"), len(actors)
-        if S < 1 or rows % S:
-            raise ValueError(
-                f"PopulationCollector: {rows} worlds for {S} actors; expected a positive "
-                "number of actors dividing the env's batch (n_envs worlds per run)"
-            )
+        S = len(actors)
+        self.env, self.actors, self.n = (
+            env,
+            list(actors),
+            _rows_per_run(env, S, "PopulationCollector"),
+        )
+        self.act = BlockActor(self.actors, self.n, fuse, env.device)
+        self.fused = self.act.fused
         kwargs = {} if exploration_type is None else {"exploration_type": exploration_type}
-        self.inner = EpisodeCollector(env, self._act, frames_per_batch, gamma, max_steps,
+        self.inner = EpisodeCollector(env, self.act, frames_per_batch, gamma, max_steps,
                                       return_key, reset_finished=False, exclude=exclude,
                                       **kwargs)  # fmt: skip
-        self.env, self.actors, self.n = env, list(actors), rows // S
         self.frames_per_batch = int(frames_per_batch)
         self.members = [PopulationMember(s) for s in range(S)]
         self.rng = torch.Generator().manual_seed(int(seed))
         self.partial = bool(getattr(env, "supports_partial_steps", False))
-        self.fused = fuse_actors(self.actors) if fuse else None
-        if self.fused is not None:
-            per = self.actors[0].module[0].stack.n_symbols
-            rows = torch.arange(S * self.n, device=env.device)
-            self._symbol_offset = (rows // self.n) * per
-
-    def _act(self, td: TensorDictBase) -> TensorDictBase:
-        if self.fused is not None:  # one forward: each row's symbol in its run's stack
-            f = self.fused
-            inputs = {k: td.get(k) for k in f.in_keys}
-            inputs["symbol"] = inputs["symbol"] + self._symbol_offset.view_as(inputs["symbol"])
-            out = f(TensorDict(inputs, batch_size=td.batch_size, device=td.device))
-            for k in f.out_keys:
-                td.set(k, out.get(k))
-            return td
-        return _act_by_blocks(self.actors, self.n, td)
 
     def _tasks(self, need: list[int], probs: Sequence[torch.Tensor]) -> torch.Tensor:
         n_tasks = len(self.env.task_names)
@@ -220,17 +214,6 @@ class PopulationCollector:
             m.next_traj = int(t)
 
 
-def _act_by_blocks(actors: Sequence, n: int, td: TensorDictBase) -> TensorDictBase:
-    """Each actor on its block of ``n`` rows (the entries it reads); outputs back into td."""
-    outs = []
-    for s, a in enumerate(actors):
-        block = {k: td.get(k)[s * n : (s + 1) * n] for k in a.in_keys}
-        outs.append(a(TensorDict(block, batch_size=[n], device=td.device)))
-    for k in actors[0].out_keys:
-        td.set(k, torch.cat([o.get(k) for o in outs], 0))
-    return td
-
-
 class SlicePopulationCollector:
     """Slices of ``len(actors)`` runs over one env of ``len(actors) * n_envs`` worlds: each
     batch, ``T = frames_per_batch / n_envs`` steps of every world (a
@@ -244,7 +227,7 @@ class SlicePopulationCollector:
         frames_per_batch: each run's transitions per batch (a multiple of ``n_envs``).
         exclude: entries left out of the batches (:class:`StepCollector`'s).
         fuse: act with one forward of all the rows where the actors allow it
-            (:func:`fuse_actors`, :func:`fuse_option_actors`) instead of one per run.
+            (:class:`~torchrl_sketch.trainer.fused.BlockActor`) instead of one call per run.
         exploration_type: the actors' interaction mode (:class:`StepCollector`'s).
         probs: each run's task distribution for the worlds' first episodes (default: the
             env's own); later ones follow :meth:`next_batches`' ``probs``.
@@ -253,13 +236,12 @@ class SlicePopulationCollector:
     def __init__(self, env, actors: Sequence, frames_per_batch: int, exclude=(),
                  fuse: bool = True, exploration_type=ExplorationType.RANDOM,
                  probs: Sequence[torch.Tensor] | None = None) -> None:  # fmt: skip
-        rows, S = worlds_of(env, "SlicePopulationCollector"), len(actors)
-        if S < 1 or rows % S:
-            raise ValueError(
-                f"SlicePopulationCollector: {rows} worlds for {S} actors; expected a positive "
-                "number of actors dividing the env's batch (n_envs worlds per run)"
-            )
-        self.env, self.actors, self.n = env, list(actors), rows // S
+        S = len(actors)
+        self.env, self.actors, self.n = (
+            env,
+            list(actors),
+            _rows_per_run(env, S, "SlicePopulationCollector"),
+        )
         if int(frames_per_batch) < 1 or int(frames_per_batch) % self.n:
             raise ValueError(
                 f"frames_per_batch={frames_per_batch} must be a positive multiple of each run's "
@@ -267,16 +249,11 @@ class SlicePopulationCollector:
             )
         self.frames_per_batch = int(frames_per_batch)
         self.members = [SlicePopulationMember(s) for s in range(S)]
-        self.fused, self._symbol_offset = None, None
-        if fuse:
-            self.fused = fuse_option_actors(self.actors)
-            if self.fused is None and (plain := fuse_actors(self.actors)) is not None:
-                per = self.actors[0].module[0].stack.n_symbols
-                self.fused = plain
-                self._symbol_offset = (torch.arange(rows, device=env.device) // self.n) * per
+        self.act = BlockActor(self.actors, self.n, fuse, env.device)
+        self.fused = self.act.fused
         if probs is not None:  # the first episodes' tasks, as each run's own collector's
             self._set_probs(probs)
-        self.inner = StepCollector(env, self._act, S * self.frames_per_batch, exclude=exclude,
+        self.inner = StepCollector(env, self.act, S * self.frames_per_batch, exclude=exclude,
                                    exploration_type=exploration_type)  # fmt: skip
 
     def _set_probs(self, probs: Sequence[torch.Tensor]) -> None:
@@ -287,18 +264,6 @@ class SlicePopulationCollector:
             torch.as_tensor(p).detach().float().to(self.env.device).reshape(1, -1).expand(n, -1)
             for p in probs
         ])  # fmt: skip
-
-    def _act(self, td: TensorDictBase) -> TensorDictBase:
-        f = self.fused
-        if f is None:
-            return _act_by_blocks(self.actors, self.n, td)
-        inputs = {k: td.get(k) for k in f.in_keys}
-        if self._symbol_offset is not None:  # a sketch policy: each row's symbol in its run's
-            inputs["symbol"] = inputs["symbol"] + self._symbol_offset.view_as(inputs["symbol"])
-        out = f(TensorDict(inputs, batch_size=td.batch_size, device=td.device))
-        for k in f.out_keys:
-            td.set(k, out.get(k))
-        return td
 
     def next_batches(self, active: Sequence[int], probs: Sequence[torch.Tensor]) -> dict:
         """The next slice of every world; returns ``{s: run s's block}`` for ``s`` in
@@ -315,88 +280,6 @@ class SlicePopulationCollector:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.inner.reset(restore=state["env"])
         torch.set_rng_state(state["torch_rng"])
-
-
-def _fuse_stacks(stacks: Sequence, fused_stack) -> None:
-    """Moves the parameters of ``stacks`` (one shape) into ``fused_stack`` (a copy of the
-    first), as blocks of ``len(stacks) * n_symbols`` symbols: each stack's parameters become
-    views of its block (their values, gradients and optimizers untouched)."""
-    per = stacks[0].n_symbols
-    with torch.no_grad():
-        for name in ("w1", "b1", "w2", "b2"):
-            big = torch.cat([getattr(st, name).detach() for st in stacks], 0)
-            for s, st in enumerate(stacks):
-                getattr(st, name).data = big[s * per : (s + 1) * per]
-            setattr(fused_stack, name, nn.Parameter(big, requires_grad=False))
-    fused_stack.n_symbols = len(stacks) * per
-    fused_stack.frozen = torch.zeros(fused_stack.n_symbols, dtype=torch.bool,
-                                     device=fused_stack.frozen.device)  # fmt: skip
-
-
-def fuse_option_actors(actors: Sequence):
-    """One :class:`~torchrl_sketch.modules.OptionCriticActor` that computes each run's actor
-    on its block of rows, or ``None`` where the actors are not all option-critic actors of one
-    shape on the lean path (sparse features, discrete actions; see :func:`fuse_actors` for
-    how the parameters are shared). Its termination and option-value stacks hold one symbol
-    per run, its intra-option stack ``runs x K`` symbols; the random draws are those of one
-    actor over all the rows."""
-    from torchrl_sketch.modules.options import OptionCriticActor
-    from torchrl_sketch.modules.policy import SubpolicyStack
-
-    def stacks(a):
-        return (a.policy.termination, a.policy.intra, a.values.module.stack)
-
-    def shape(a):
-        if type(a) is not OptionCriticActor or not a._lean() or a.runs != 1:
-            return None
-        if any(type(st) is not SubpolicyStack for st in stacks(a)):
-            return None
-        return (a.eps, a.policy.n_options, a.values.module.encoding.n_tasks,
-                tuple(a.in_keys), tuple(a.out_keys),
-                *((st.n_symbols, st.in_dim, st.n_actions, st.hidden, st.first_layer,
-                   st.w1.device) for st in stacks(a)))  # fmt: skip
-
-    shapes = {shape(a) for a in actors}
-    if None in shapes or len(shapes) != 1:
-        return None
-    first = actors[0]
-    policy, values = deepcopy(first.policy), deepcopy(first.values)
-    fused = OptionCriticActor(policy, values, first.eps)
-    for i, fst in enumerate(stacks(fused)):
-        _fuse_stacks([stacks(a)[i] for a in actors], fst)
-    fused.runs = len(actors)
-    return fused
-
-
-def fuse_actors(actors: Sequence):
-    """One actor that computes each run's actor on its rows, or ``None`` where the actors are
-    not all :class:`CategoricalActor` over a plain :class:`SketchPolicy` of the same shape.
-
-    The runs' subpolicy stacks are moved into one stack of ``len(actors) * n_symbols``
-    symbols: each run's parameters become views of its block of the fused stack's (their
-    values, gradients and optimizers untouched), so the fused actor always reads the runs'
-    current weights. Its symbol ``s * n_symbols + b`` is run ``s``'s symbol ``b``. (Saved
-    state dicts are cloned: a view would save the fused storage.)
-    """
-    from torchrl_sketch.modules.policy import CategoricalActor, SketchPolicy, SubpolicyStack
-
-    def shape(a):
-        if type(a) is not CategoricalActor or type(a.module[0]) is not SketchPolicy:
-            return None
-        st = a.module[0].stack
-        if type(st) is not SubpolicyStack or getattr(a.module[0], "norm", None) is not None:
-            return None
-        return (st.n_symbols, st.in_dim, st.n_actions, st.hidden, st.first_layer,
-                tuple(a.module[0].in_keys), tuple(a.out_keys), st.w1.device)  # fmt: skip
-
-    shapes = {shape(a) for a in actors}
-    if None in shapes or len(shapes) != 1:
-        return None
-    fused = deepcopy(actors[0])
-    _fuse_stacks([a.module[0].stack for a in actors], fused.module[0].stack)
-    fused.module[0].symbols = [f"{s}:{b}" for s in range(len(actors))
-                               for b in fused.module[0].symbols]  # fmt: skip
-    return fused
 
 
 def _check_members(trainers: Sequence):
