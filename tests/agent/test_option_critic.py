@@ -180,10 +180,12 @@ def test_adaptation_trains_new_option_values_over_the_sources_frozen_options(tmp
 
 @pytest.mark.parametrize("layer", ["sparse", "dense"])
 @pytest.mark.parametrize("greedy", [False, True])
-def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, layer, monkeypatch):
+def test_the_lean_collection_step_equals_the_modules(greedy, layer, monkeypatch):
     # the actor's collection step (over the world's non-zeros, or over dense features)
     # skips the general modules' checks: the same options, terminations, actions and
-    # log-probabilities from the same random draws
+    # log-probabilities from the same random draws (bit for bit over the non-zeros; over
+    # dense features every option's intra-option layer is one product, whose sums may differ
+    # from the per-option products' in the last bit)
     from tensordict.nn import InteractionType, set_interaction_type
 
     from torchrl_sketch.modules.options import OptionCriticActor
@@ -205,7 +207,10 @@ def test_the_lean_collection_step_equals_the_modules_bit_for_bit(greedy, layer, 
             outs.append(actor(td.clone()))
     keys = ["option", "option_prev", "option_terminated", "action", "action_log_prob"]
     for k in keys:
-        assert torch.equal(outs[0][k], outs[1][k]), k
+        if k == "action_log_prob" and layer == "dense":
+            torch.testing.assert_close(outs[0][k], outs[1][k], rtol=0, atol=1e-5)
+        else:
+            assert torch.equal(outs[0][k], outs[1][k]), k
     assert (outs[0]["option_terminated"] & (outs[0]["option_prev"] >= 0)).any()
     bad = td.clone()
     bad["task"][0] = 99

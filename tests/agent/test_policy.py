@@ -88,3 +88,24 @@ def test_categorical_actor_samples_the_logits_distribution_and_writes_the_parent
     assert torch.allclose(freq, dist.probs.mean(0), atol=0.01)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         assert torch.equal(actor(td.clone())["action"], ours["logits"].argmax(-1))
+
+
+@pytest.mark.parametrize("symbols,blocks", [(4, 1), (6, 3), (3, 3), (1, 1)])
+def test_dense_routed_is_each_rows_own_symbol_within_its_block(symbols, blocks):
+    # every symbol of a row's block in one product, then the row's own: each row's logits as
+    # its symbol's MLP alone gives them (to the last bits of the sums), with gradients
+    from torchrl_sketch.modules.policy import SubpolicyStack
+
+    torch.manual_seed(0)
+    stack = SubpolicyStack(symbols, 7, 5, hidden=16, stop_bias=None)
+    n, per = 12, symbols // blocks
+    x = torch.randn(n, 7)
+    sym = torch.randint(per, (n,)) + torch.arange(n) // (n // blocks) * per
+    out = stack.dense_routed(x, None if per == 1 else sym, blocks)
+    alone = torch.stack([stack.dense_mlp(x[i : i + 1], int(sym[i]))[0] for i in range(n)])
+    torch.testing.assert_close(out, alone, rtol=0, atol=1e-5)
+    out.sum().backward()
+    used = torch.zeros(symbols, dtype=torch.bool).index_fill_(0, sym, True)
+    assert (stack.w1.grad.flatten(1).abs().sum(1) > 0).eq(used).all()  # no other symbol's
+    with pytest.raises(ValueError, match="expected equal blocks"):
+        stack.dense_routed(x[:-1], sym[:-1], blocks if blocks > 1 else 5)

@@ -240,11 +240,14 @@ def test_a_slice_population_gives_each_run_its_block_of_every_slice(fuse):
     assert list(only) == [1] and only[1].shape == (N, 5)
 
 
-def test_a_fused_option_critic_actor_is_each_runs_actor_on_its_rows():
+@pytest.mark.parametrize("layer", ["sparse", "dense"])
+def test_a_fused_option_critic_actor_is_each_runs_actor_on_its_rows(layer):
     from torchrl_sketch.trainer.builders import make_sketch_env
     from torchrl_sketch.trainer.population import fuse_option_actors
 
-    runs = [_oc_trainer(s, None, 2) for s in (0, 1)]
+    runs = [_oc_trainer(s, None, 2, f"agent.first_layer={layer}") for s in (0, 1)]
+    assert runs[0].actor._lean() == (layer == "sparse")
+    assert runs[0].actor._dense_lean() == (layer == "dense")
     actors = [t.actor for t in runs]
     env = make_sketch_env(runs[0].cfg, 20, 3)
     td = env.reset()
@@ -265,6 +268,7 @@ def test_a_fused_option_critic_actor_is_each_runs_actor_on_its_rows():
         assert torch.equal(out[key], torch.cat([b[key] for b in before])), key
     torch.testing.assert_close(out["action_log_prob"],
                                torch.cat([b["action_log_prob"] for b in before]))  # fmt: skip
+    assert (out["option_terminated"] & (td["option"] >= 0)).any()  # some terminations fired
     for s, a in enumerate(actors):  # the runs' own forward is unchanged by the fusion
         assert torch.equal(own(a, s)["action"], before[s]["action"])
     with torch.no_grad():  # an optimizer's in-place step on run 1's intra-option heads

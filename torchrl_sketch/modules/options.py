@@ -34,7 +34,6 @@ from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpoli
 from torchrl_sketch.modules.joint import JointNet
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.policy import SubpolicyStack
-from torchrl_sketch.modules.routed import grouped
 from torchrl_sketch.modules.sparse import feature_keys
 
 __all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
@@ -238,15 +237,21 @@ class OptionCriticActor(TensorDictModuleBase):
         return (not self.policy.continuous and not self.policy.sparse and not net.sparse
                 and net.norm is None and isinstance(net.encoding, TaskEncoding))  # fmt: skip
 
-    def _dense_parts(self, x: torch.Tensor, task: torch.Tensor, terminations: bool = True):
+    def _dense_parts(self, x: torch.Tensor, task: torch.Tensor, terminations: bool = True,
+                     blocks: int = 1):  # fmt: skip
         """:meth:`_lean_parts` for dense features ``x`` ``(N, in_dim)``: the one-symbol
         stacks' MLPs called straight, the same products on the same rows as the general
-        modules' (their checks and their grouping of rows by symbol left out)."""
-        net = self.values.module
-        beta = torch.sigmoid(self.policy.termination.dense_mlp(x, 0)) if terminations else None
+        modules' (their checks and their grouping of rows by symbol left out); with
+        ``blocks`` R > 1 (a fused actor), block r of the rows through run r's stacks."""
+        net, term = self.values.module, self.policy.termination
         index, value = net.encoding.index(task)
         one_hot = x.new_zeros(x.shape[0], net.encoding.dim).scatter_add_(1, index, value)
-        return beta, net.stack.dense_mlp(torch.cat([x, one_hot], 1), 0)
+        xv = torch.cat([x, one_hot], 1)
+        if blocks == 1:
+            beta = torch.sigmoid(term.dense_mlp(x, 0)) if terminations else None
+            return beta, net.stack.dense_mlp(xv, 0)
+        beta = torch.sigmoid(term.dense_routed(x, None, blocks)) if terminations else None
+        return beta, net.stack.dense_routed(xv, None, blocks)
 
     def step_parts(self, td: TensorDictBase, terminations: bool = True):
         """``beta_w(s)`` of every option (None without ``terminations``) and ``Q_Omega(s, . |
@@ -285,13 +290,16 @@ class OptionCriticActor(TensorDictModuleBase):
         lean = self._lean()
         dense = not lean and self._dense_lean()
         run = self._run_of_rows(n)
-        if run is not None and not lean:
-            raise ValueError("a fused option-critic actor needs the lean path (sparse, discrete)")
+        if run is not None and not (lean or dense):
+            raise ValueError(
+                "a fused option-critic actor needs a lean path (discrete options, option values "
+                "given the task)"
+            )
         if lean:
             beta_all, q = self._lean_parts(feats, tensordict.get("task"), run)
         elif dense:
             x = feats[0].float()
-            beta_all, q = self._dense_parts(x, tensordict.get("task"))
+            beta_all, q = self._dense_parts(x, tensordict.get("task"), blocks=self.runs)
         else:
             beta_all, q = policy.termination_probs(feats), None
         beta = beta_all.gather(1, prev.clamp_min(0)[:, None]).squeeze(1)
@@ -306,8 +314,9 @@ class OptionCriticActor(TensorDictModuleBase):
         if lean:  # the routed intra-option policy without its module's checks
             sym = option if run is None else option + run * k
             dist = Categorical(logits=policy.intra.sparse_logits(*feats, sym))
-        elif dense:
-            dist = Categorical(logits=grouped(x, option, k, policy.intra.dense_mlp))
+        elif dense:  # every option of the row's run in one product, then the row's own
+            sym = option if run is None else option + run * k
+            dist = Categorical(logits=policy.intra.dense_routed(x, sym, self.runs))
         else:
             dist = policy.dist(feats, option)
         if policy.continuous:

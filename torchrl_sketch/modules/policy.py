@@ -107,6 +107,46 @@ class SubpolicyStack(RoutedStack):
         h = torch.relu(torch.addmm(self.b1[s], x, self.w1[s]))
         return torch.addmm(self.b2[s], h, self.w2[s])
 
+    def dense_routed(self, x: torch.Tensor, sym: torch.Tensor | None = None,
+                     blocks: int = 1) -> torch.Tensor:  # fmt: skip
+        """Each dense row of ``x`` ``(N, in_dim)`` through its symbol ``sym`` (long ``(N,)``;
+        None: a one-symbol block's only MLP), unchecked: logits ``(N, n_actions)``.
+
+        With ``blocks`` R (a fused stack of R runs, trainer/fused.py), the rows come in R
+        equal blocks and block r's symbols are ``r * S/R ... (r + 1) * S/R - 1``. Each block's
+        symbols run on every row of the block, in one (batched) matmul per layer, and each
+        row's own hidden units and logits are picked by one row index: a fixed handful of calls
+        whatever the symbols present, where :func:`grouped` makes three per symbol (a
+        collection step has few rows, so the calls, not the products, set its cost; whole
+        rows by ``index_select``, as ``gather`` is slow on CPU)."""
+        n, h, a = x.shape[0], self.hidden, self.n_actions
+        per, m = self.n_symbols // blocks, n // blocks
+        if per * blocks != self.n_symbols or m * blocks != n:
+            raise ValueError(
+                f"{blocks} blocks of a {self.n_symbols}-symbol stack over {n} rows: expected "
+                "equal blocks of symbols and of rows"
+            )
+        w1 = self.w1.view(blocks, per, self.in_dim, h).permute(0, 2, 1, 3)
+        w1 = w1.reshape(blocks, self.in_dim, per * h)
+        w2 = self.w2.view(blocks, per, h, a).permute(0, 2, 1, 3).reshape(blocks, h, per * a)
+        b1, b2 = self.b1.view(blocks, 1, per * h), self.b2.view(blocks, 1, per * a)
+        if blocks == 1:
+            pre = torch.addmm(b1[0], x, w1[0])
+        else:
+            pre = torch.baddbmm(b1, x.view(blocks, m, self.in_dim), w1).view(n, per * h)
+        if per == 1:
+            out = torch.relu(pre)
+            rows = None
+        else:  # each row's own symbol within its block
+            local = sym - torch.arange(n, device=x.device).div_(m, rounding_mode="floor").mul_(per)
+            rows = torch.arange(n, device=x.device).mul_(per).add_(local)
+            out = torch.relu(pre.view(n * per, h).index_select(0, rows))
+        if blocks == 1:
+            out = torch.addmm(b2[0], out, w2[0])
+        else:
+            out = torch.baddbmm(b2, out.view(blocks, m, h), w2).view(n, per * a)
+        return out if rows is None else out.view(n * per, a).index_select(0, rows)
+
     def sparse_logits(
         self,
         index: torch.Tensor,

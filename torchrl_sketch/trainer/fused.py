@@ -81,8 +81,8 @@ def _fuse_stacks(stacks: Sequence, fused_stack) -> None:
 def fuse_option_actors(actors: Sequence):
     """One :class:`~torchrl_sketch.modules.OptionCriticActor` that computes each run's actor
     on its block of rows, or ``None`` where the actors are not all option-critic actors of one
-    shape on the lean path (sparse features, discrete actions; see :func:`fuse_actors` for
-    how the parameters are shared). Its termination and option-value stacks hold one symbol
+    shape on a lean path (discrete options over sparse or dense features, values given the
+    task; see :func:`fuse_actors` for how the parameters are shared). Its termination and option-value stacks hold one symbol
     per run, its intra-option stack ``runs x K`` symbols; the random draws are those of one
     actor over all the rows."""
     from torchrl_sketch.modules.options import OptionCriticActor
@@ -92,7 +92,7 @@ def fuse_option_actors(actors: Sequence):
         return (a.policy.termination, a.policy.intra, a.values.module.stack)
 
     def shape(a):
-        if type(a) is not OptionCriticActor or not a._lean() or a.runs != 1:
+        if type(a) is not OptionCriticActor or not (a._lean() or a._dense_lean()) or a.runs != 1:
             return None
         if any(type(st) is not SubpolicyStack for st in stacks(a)):
             return None
