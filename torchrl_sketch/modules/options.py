@@ -33,7 +33,7 @@ from torch.distributions import Categorical
 from torchrl_sketch.modules.gaussian import ClippedNormalStop, ContinuousSubpolicyStack
 from torchrl_sketch.modules.joint import JointNet
 from torchrl_sketch.modules.norm import RunningNorm
-from torchrl_sketch.modules.policy import SubpolicyStack
+from torchrl_sketch.modules.policy import SubpolicyStack, draw_categorical
 from torchrl_sketch.modules.sparse import feature_keys
 
 __all__ = ["TaskEncoding", "OptionValues", "OptionPolicy", "OptionCriticActor"]
@@ -311,23 +311,24 @@ class OptionCriticActor(TensorDictModuleBase):
             explore = torch.rand(n, device=best.device) < self.eps
             best = torch.where(explore, torch.randint(k, (n,), device=best.device), best)
         option = torch.where(terminate, best, prev)
-        if lean:  # the routed intra-option policy without its module's checks
-            sym = option if run is None else option + run * k
-            dist = Categorical(logits=policy.intra.sparse_logits(*feats, sym))
-        elif dense:  # every option of the row's run in one product, then the row's own
-            sym = option if run is None else option + run * k
-            dist = Categorical(logits=policy.intra.dense_routed(x, sym, self.runs))
-        else:
-            dist = policy.dist(feats, option)
         if policy.continuous:
+            dist = policy.dist(feats, option)
             action, _ = dist.mode if greedy else dist.sample()
             stop = torch.zeros(n, dtype=torch.long, device=action.device)
             tensordict.set("stop", stop.reshape(batch))
             log_prob = dist.log_prob(action, stop)
             action = action.reshape(*batch, -1)
-        else:
-            action = dist.probs.argmax(-1) if greedy else dist.sample()
-            log_prob = dist.log_prob(action)
+        else:  # the likeliest action, or one drawn by inverse CDF (draw_categorical)
+            sym = option if run is None else option + run * k
+            if lean:  # the routed intra-option policy without its module's checks
+                logits = policy.intra.sparse_logits(*feats, sym)
+            elif dense:  # every option of the row's run in one product, then the row's own
+                logits = policy.intra.dense_routed(x, sym, self.runs)
+            else:
+                logits = policy.intra(*feats, option)
+            logp = logits.log_softmax(-1)
+            action = logp.argmax(-1) if greedy else draw_categorical(logp)
+            log_prob = logp.gather(1, action[:, None]).squeeze(1)
             action = action.reshape(batch)
         tensordict.set("option_prev", prev.reshape(batch))
         tensordict.set("option", option.reshape(batch))

@@ -227,6 +227,16 @@ class SketchPolicy(SymbolRouted, TensorDictModule):
         return self.module
 
 
+def draw_categorical(logp: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Actions (long ``(...)``) drawn from the log-probabilities ``logp`` ``(..., A)``: one
+    uniform number per row against the cumulative probabilities (inverse CDF), the
+    distribution of ``Categorical(logits=logp).sample()`` without the object, its checks and
+    ``multinomial`` (other random numbers than ``multinomial``'s)."""
+    u = torch.rand(logp.shape[:-1] + (1,), device=logp.device, dtype=logp.dtype,
+                   generator=generator)  # fmt: skip
+    return (logp.exp().cumsum(-1) < u).sum(-1).clamp_max_(logp.shape[-1] - 1)
+
+
 class CategoricalActor(ProbabilisticActor):
     """A :class:`~torchrl.modules.ProbabilisticActor` over ``policy``'s categorical ``logits``,
     writing ``action_key`` and ``<action_key>_log_prob``, that samples without building the
@@ -263,11 +273,8 @@ class CategoricalActor(ProbabilisticActor):
         if tensordict_out is not None or kwargs or not sample:
             return super().forward(tensordict, tensordict_out, **kwargs)
         td = self.module[0](tensordict)
-        logits = td.get("logits")
-        logp = logits.log_softmax(-1)
-        u = torch.rand(logits.shape[:-1] + (1,), device=logits.device, dtype=logp.dtype,
-                       generator=self.generator)  # fmt: skip
-        action = (logp.exp().cumsum(-1) < u).sum(-1).clamp_max_(logits.shape[-1] - 1)
+        logp = td.get("logits").log_softmax(-1)
+        action = draw_categorical(logp, self.generator)
         td.set(self._action_key, action)
         td.set(self._log_prob_key, logp.gather(-1, action.unsqueeze(-1)).squeeze(-1))
         return td
