@@ -16,8 +16,8 @@ Usage:
 is 5.1 MB compressed and does not belong in git history: finish those runs within a session;
 a Q automaton's maze run with its replay buffer, 14 MB at 60k transitions, is 0.7 MB). ``restore`` leaves a run that
 already has a checkpoint alone unless ``--force``. Save right after the runs wrote their
-checkpoints (a population's state file and its runs' checkpoints must be from one update:
-the resume checks it), or stop the sweep first.
+checkpoints, or stop the sweep first; a population's runs are copied from the checkpoints of
+its state file's update (the previous ones where the process is between the two writes).
 """
 
 from __future__ import annotations
@@ -43,6 +43,43 @@ def _finished(runs: Path, state: Path) -> bool:
     return all((runs / f"{arm}_seed{s}" / "result.json").is_file() for s in seeds.split("-"))
 
 
+def _updates(checkpoint: Path) -> int | None:
+    import torch
+
+    try:
+        return int(torch.load(checkpoint, weights_only=False, map_location="cpu")
+                   ["counters"]["updates"])  # fmt: skip
+    except Exception:  # missing, damaged or being replaced
+        return None
+
+
+def _members(runs: Path, state: Path) -> dict[str, Path]:
+    """The checkpoint of each unfinished run of the population of ``state`` that is from the
+    state file's update: ``checkpoint.pt``, or ``checkpoint.prev.pt`` where the process wrote
+    the runs' new checkpoints but not yet the state file (a population writes them in that
+    order, so a running one can be copied at any moment)."""
+    import torch
+
+    arm, _, _ = state.stem.partition("_population_seeds")
+    saved = torch.load(state, weights_only=False, map_location="cpu")
+    out = {}
+    for seed, want in zip(saved["seeds"], saved["updates"]):
+        run = runs / f"{arm}_seed{seed}"
+        if (run / "result.json").is_file():
+            continue
+        for ckpt in (run / "checkpoint.pt", run / "checkpoint.prev.pt"):
+            if _updates(ckpt) == want:
+                out[run.name] = ckpt
+                break
+        else:
+            raise CarryError(
+                f"{str(state)!r} is from update {want} of {run.name}, and neither "
+                f"{str(run / 'checkpoint.pt')!r} nor its previous checkpoint is: copy again "
+                "after the population's next save"
+            )
+    return out
+
+
 def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path]:
     """Copies ``runs``' unfinished runs (a checkpoint, no ``result.json``), its population
     state files and its manifest to ``dest`` (default ``results/resume/<runs.name>``)."""
@@ -52,9 +89,12 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
         )
     todo = [d for d in sorted(runs.iterdir())
             if (d / "checkpoint.pt").is_file() and not (d / "result.json").is_file()]  # fmt: skip
-    files = [(d / "checkpoint.pt", f"{d.name}.pt") for d in todo]
-    files += [(p, p.name) for p in sorted(runs.glob("*_population_seeds*.pt"))
-              if not _finished(runs, p)]  # fmt: skip
+    states = [p for p in sorted(runs.glob("*_population_seeds*.pt")) if not _finished(runs, p)]
+    member = {}
+    for state in states:
+        member.update(_members(runs, state))
+    files = [(member.get(d.name, d / "checkpoint.pt"), f"{d.name}.pt") for d in todo]
+    files += [(p, p.name) for p in states]
     dest = RESUME / runs.name if dest is None else dest
     packed = [(src, name, gzip.compress(src.read_bytes(), 6, mtime=0)) for src, name in files]
     big = [f"{src} ({len(z) / 2**20:.1f} MB compressed)" for src, _, z in packed

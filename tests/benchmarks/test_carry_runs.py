@@ -10,20 +10,28 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 from carry_runs import CarryError, restore, save  # noqa: E402
 
 
+def checkpoint(path: Path, updates: int, tag: str | bytes | torch.Tensor = "") -> bytes:
+    """A file with a checkpoint's counters (what ``save`` reads of it); returns its bytes."""
+    torch.save({"counters": {"updates": updates}, "tag": tag}, path)
+    return path.read_bytes()
+
+
 def sweep(root: Path) -> Path:
     runs = root / "runs" / "fig3b_faithful"
     for name, done in (("modular_seed0", False), ("modular_seed1", True)):
         (runs / name).mkdir(parents=True)
-        (runs / name / "checkpoint.pt").write_bytes(name.encode() * 10)
+        checkpoint(runs / name / "checkpoint.pt", 5, name)
         if done:
             (runs / name / "result.json").write_text("{}")
-    (runs / "modular_population_seeds0-1.pt").write_bytes(b"state")
+    torch.save({"updates": [5, 5], "seeds": [0, 1], "population": {}},
+               runs / "modular_population_seeds0-1.pt")  # fmt: skip
     (runs / "joint_seed0").mkdir()
     (runs / "joint_seed0" / "result.json").write_text("{}")
     (runs / "joint_population_seeds0.pt").write_bytes(b"done")  # its runs ended: not carried
@@ -38,8 +46,8 @@ def test_save_then_restore_gives_the_unfinished_runs_back(tmp_path):
                                              "modular_seed0.pt.gz"]  # fmt: skip
     fresh = tmp_path / "fresh"
     restore(tmp_path / "resume" / runs.name, dest=fresh)
-    assert (fresh / "modular_seed0" / "checkpoint.pt").read_bytes() == b"modular_seed0" * 10
-    assert (fresh / "modular_population_seeds0-1.pt").read_bytes() == b"state"
+    for name in ("modular_seed0/checkpoint.pt", "modular_population_seeds0-1.pt"):
+        assert (fresh / name).read_bytes() == (runs / name).read_bytes()
     assert not (fresh / "modular_seed1").exists()  # finished: its result file is committed
     with pytest.raises(CarryError, match="already there"):
         restore(tmp_path / "resume" / runs.name, dest=fresh)
@@ -63,16 +71,18 @@ def test_save_then_restore_gives_the_unfinished_runs_back(tmp_path):
 
 def test_the_compressed_size_is_what_counts(tmp_path):
     runs = sweep(tmp_path)
-    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(b"\0" * (3 << 20))  # compresses well
+    big = checkpoint(runs / "modular_seed0" / "checkpoint.pt", 5, b"\0" * (3 << 20))  # zeros
+    assert len(big) > 3 << 20
     saved = save(runs, dest=tmp_path / "out")
     assert (tmp_path / "out" / "modular_seed0.pt.gz") in saved
     restore(tmp_path / "out", dest=tmp_path / "back")
-    assert (tmp_path / "back" / "modular_seed0" / "checkpoint.pt").read_bytes() == b"\0" * (3 << 20)
+    assert (tmp_path / "back" / "modular_seed0" / "checkpoint.pt").read_bytes() == big
 
 
 def test_big_checkpoints_and_other_folders_are_refused(tmp_path):
     runs = sweep(tmp_path)
-    (runs / "modular_seed0" / "checkpoint.pt").write_bytes(os.urandom(3 << 20))  # incompressible
+    noise = torch.randint(256, (3 << 20,), dtype=torch.uint8)  # incompressible
+    checkpoint(runs / "modular_seed0" / "checkpoint.pt", 5, noise)
     with pytest.raises(CarryError, match="larger than --max-mb 2: .*3.0 MB compressed"):
         save(runs, dest=tmp_path / "out")
     assert not (tmp_path / "out").exists()
@@ -91,3 +101,19 @@ def test_an_unchanged_checkpoint_is_saved_as_the_same_bytes(tmp_path):
     time.sleep(1.1)  # a header timestamp (seconds) would differ now
     save(runs, dest=dest)
     assert (dest / "modular_seed0.pt.gz").read_bytes() == first
+
+
+def test_a_population_is_carried_from_its_state_files_update(tmp_path):
+    # a running population writes its runs' checkpoints, then its state file: copied between
+    # the two, each run's checkpoint of the state file's update is the previous one
+    runs = sweep(tmp_path)
+    run = runs / "modular_seed0"
+    prev = (run / "checkpoint.pt").replace(run / "checkpoint.prev.pt").read_bytes()
+    checkpoint(run / "checkpoint.pt", 6, "ahead")
+    save(runs, dest=tmp_path / "resume" / runs.name)
+    restore(tmp_path / "resume" / runs.name, dest=tmp_path / "fresh")
+    assert (tmp_path / "fresh" / "modular_seed0" / "checkpoint.pt").read_bytes() == prev
+    checkpoint(run / "checkpoint.prev.pt", 4)  # neither is from update 5: nothing copied
+    with pytest.raises(CarryError, match="is from update 5 of modular_seed0"):
+        save(runs, dest=tmp_path / "again")
+    assert not (tmp_path / "again").exists()
