@@ -130,22 +130,19 @@ class SubpolicyStack(RoutedStack):
         w1 = w1.reshape(blocks, self.in_dim, per * h)
         w2 = self.w2.view(blocks, per, h, a).permute(0, 2, 1, 3).reshape(blocks, h, per * a)
         b1, b2 = self.b1.view(blocks, 1, per * h), self.b2.view(blocks, 1, per * a)
-        if blocks == 1:
-            pre = torch.addmm(b1[0], x, w1[0])
-        else:
-            pre = torch.baddbmm(b1, x.view(blocks, m, self.in_dim), w1).view(n, per * h)
+
+        def layer(bias, inp, w):  # one product over every block's symbols
+            if blocks == 1:
+                return torch.addmm(bias[0], inp, w[0])
+            return torch.baddbmm(bias, inp.view(blocks, m, -1), w).view(n, -1)
+
+        pre = layer(b1, x, w1)
         if per == 1:
-            out = torch.relu(pre)
-            rows = None
-        else:  # each row's own symbol within its block
-            local = sym - torch.arange(n, device=x.device).div_(m, rounding_mode="floor").mul_(per)
-            rows = torch.arange(n, device=x.device).mul_(per).add_(local)
-            out = torch.relu(pre.view(n * per, h).index_select(0, rows))
-        if blocks == 1:
-            out = torch.addmm(b2[0], out, w2[0])
-        else:
-            out = torch.baddbmm(b2, out.view(blocks, m, h), w2).view(n, per * a)
-        return out if rows is None else out.view(n * per, a).index_select(0, rows)
+            return layer(b2, torch.relu(pre), w2)
+        i = torch.arange(n, device=x.device)  # each row's own symbol within its block
+        rows = i * per + sym - i.div(m, rounding_mode="floor") * per
+        out = layer(b2, torch.relu(pre.view(n * per, h).index_select(0, rows)), w2)
+        return out.view(n * per, a).index_select(0, rows)
 
     def sparse_logits(
         self,
