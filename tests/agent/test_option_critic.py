@@ -124,6 +124,23 @@ def test_the_cliff_recipe_turns_ppoc_on_and_the_others_leave_it_off():
     assert not fast.agent.clip
 
 
+def test_every_recipe_rewards_the_option_critic_at_the_goal_and_sketch_end_is_refused():
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_sketch.train import CONF
+
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        for recipe in ("faithful", "fast", "cliff", "slices"):
+            c = compose("config", overrides=["agent=option_critic", f"recipe={recipe}",
+                                             "logger=none"])  # fmt: skip
+            assert c.env.reward_on == "goal", recipe
+        modular = compose("config", overrides=["recipe=faithful", "logger=none"])
+    assert modular.env.reward_on == "sketch_end"  # the sketch agents' reward stays the authors'
+    # its options never STOP: under sketch_end no episode could ever be rewarded
+    with pytest.raises(ValueError, match=r"env.reward_on='sketch_end'.*never STOP"):
+        Trainer(cfg(env={"n_envs": 16, "reward_on": "sketch_end"}))
+
+
 def test_returns_bootstrap_from_the_value_on_arrival():
     t = Trainer(cfg())
     batch = _batch(t)

@@ -5,7 +5,8 @@ terminations, and option values given the task identity (:mod:`torchrl_sketch.mo
 trained by :class:`~torchrl_sketch.objectives.OptionCriticLoss`. It never sees a sketch: its
 sketch layer runs one task-unique symbol per task and one subtask per episode (as the
 Independent baseline's), so the only STOP is never taken (the options' actions are the world's)
-and the layer only carries the option in force from step to step. The paper trains it with
+and the layer only carries the option in force from step to step; its reward is the task's, at
+the goal (``env.reward_on="goal"``, every recipe's for it). The paper trains it with
 the length-weighted curriculum and every task active from the start: ``curriculum=no_length``.
 
 Adaptation (paper §4.5): with ``agent.source`` (an option-critic run's checkpoint) the options
@@ -62,6 +63,12 @@ def n_options(cfg, env, source: dict | None = None) -> int:
 def build_option_critic(cfg, env) -> Agent:
     """The option-critic agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
     a, c = cfg.agent, cfg.loss
+    if env.reward_on != "goal":  # the last STOP never comes, so neither would a reward
+        raise ValueError(
+            f"env.reward_on={env.reward_on!r}: the option-critic's options never STOP, so its "
+            "episodes never reach the sketch's end; expected env.reward_on='goal' (the task's "
+            "reward at the goal)"
+        )
     obs_dim = env.observation_spec["observation"].shape[-1]
     source = _source_state(cfg)
     k, n_tasks = n_options(cfg, env, source), len(env.task_names)
