@@ -46,18 +46,36 @@ def budget_text(table) -> str:
             f"{millions([r['episodes'] for r in runs])} episodes per run")  # fmt: skip
 
 
+REWARDS = {"goal": "rewarded at the goal", "sketch_end": "rewarded at the final STOP"}
+
+
+def reward_notes(table) -> dict[str, str]:
+    """Per arm, what its runs are rewarded for (``env.reward_on``), where the arms of one
+    figure are not all rewarded alike (the faithful option-critic, which has no STOP, is
+    rewarded at the goal; the sketch agents at the final STOP); else nothing."""
+    rewards = {arm: sorted({str(r.get("config", {}).get("env", {}).get("reward_on"))
+                            for r in runs}) for arm, runs in table.items()}  # fmt: skip
+    if len({x for v in rewards.values() for x in v}) <= 1:
+        return {}
+    return {arm: " or ".join(REWARDS.get(x, f"reward_on={x}") for x in v)
+            for arm, v in rewards.items()}  # fmt: skip
+
+
 def plot_curves(exp, recipe, budget, curves, table, path: Path) -> list[Path]:
     """Mean completion per arm with its 95% bootstrap band; the paper's values dashed; the Q
-    automaton's best evaluation of each seed starred (the paper plots its best iteration)."""
+    automaton's best evaluation of each seed starred (the paper plots its best iteration);
+    each arm's reward in its legend entry where the arms are not rewarded alike."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(10, 4.5))
+    notes = reward_notes(table)
     for i, (arm, spec) in enumerate(exp.arms.items()):  # an arm keeps its colour ...
         if arm not in table:  # ... when another has not finished (experiments.py --arms)
             continue
         c, color = curves[curves.arm == arm], f"C{i}"
         n = len(table[arm])
         ax.plot(c[exp.x], c["mean"], "-", marker="o" if len(c) == 1 else None, color=color,
-                label=f"{spec.label} ({n} seed{'s' * (n > 1)})")  # fmt: skip
+                label=f"{spec.label} ({n} seed{'s' * (n > 1)}"
+                      f"{'; ' + notes[arm] if arm in notes else ''})")  # fmt: skip
         ax.fill_between(c[exp.x], c["mean_low"], c["mean_high"], color=color, alpha=0.2, lw=0)
         if spec.paper is not None:
             ax.axhline(spec.paper, ls="--", lw=1, color=color,
