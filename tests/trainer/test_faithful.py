@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
+import torch
 from helpers import assert_resume_exact
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
@@ -67,6 +68,17 @@ def test_the_slices_recipe_keeps_the_first_behaviour():
 def test_faithful_resumes_exactly(tmp_path):
     cfg = composed("recipe=faithful")
     assert_resume_exact(lambda **g: small(cfg, **g), tmp_path)
+
+
+def test_the_q_automaton_takes_its_own_optimizer_under_every_recipe():
+    # the actor-critic's TF RMSProp at 1e-3 left it at 0.00 on the crafting world
+    for recipe in ("faithful", "fast"):
+        cfg = composed(f"recipe={recipe}", "agent=q_automaton")
+        assert cfg["optim"]["name"] == "adam" and cfg["optim"]["lr"] == 3e-4, recipe
+    t = Trainer(small(composed("recipe=faithful", "agent=q_automaton"), env={"n_envs": 20},
+                      collector={"frames_per_batch": 200, "max_updates": 1}))  # fmt: skip
+    assert type(t.optim) is torch.optim.Adam and t.optim.param_groups[0]["lr"] == 3e-4
+    assert composed("recipe=faithful")["optim"]["name"] == "tf_rmsprop"  # the sketch agents'
 
 
 @pytest.mark.parametrize("agent", ["q_automaton", "option_critic"])
