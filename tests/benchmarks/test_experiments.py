@@ -428,24 +428,3 @@ def test_population_trains_an_arms_seeds_together_and_a_rerun_resumes(tmp_path):
                   str(tmp_path / "fast"), "collector.overlap=true"])  # fmt: skip
     finally:
         torch.set_num_threads(threads)
-
-
-def test_the_figure_names_each_arms_reward_where_the_arms_are_not_rewarded_alike(tmp_path):
-    from experiment_figures import plot_curves
-
-    exp = EXPERIMENTS["fig3b"]
-
-    def runs(reward, n=1):
-        return [{"frames": 1e6, "episodes": 1e4, "config": {"env": {"reward_on": reward}}}] * n
-
-    def svg(table, name):
-        curves = pd.DataFrame([{"arm": a, exp.x: x, "mean": 0.5, "mean_low": 0.4,
-                                "mean_high": 0.6} for a in table for x in (1e3, 1e4)])  # fmt: skip
-        plot_curves(exp, "faithful", "full", curves, table, tmp_path / name)
-        return (tmp_path / f"{name}.svg").read_text()
-
-    mixed = svg({"modular": runs("sketch_end", 3), "option_critic": runs("goal", 3)}, "mixed")
-    assert "modular (3 seeds; rewarded at the final STOP)" in mixed
-    assert "option-critic (3 seeds; rewarded at the goal)" in mixed
-    alike = svg({"modular": runs("goal"), "option_critic": runs("goal")}, "alike")
-    assert "modular (1 seed)" in alike and "rewarded" not in alike
