@@ -54,6 +54,8 @@ if HAVE_NUMBA:
     ):  # fmt: skip
         K = n_kinds
         coarse_at = 25 * K
+        # _row_index's scratch: per coarse block, its kinds as bits in words of 32
+        kinds = np.zeros((25, (K + 31) // 32), dtype=np.int64)
         for i in range(lo, hi):
             r = rows[i]
             o = obs[i]
@@ -78,7 +80,7 @@ if HAVE_NUMBA:
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
                 m = _row_index(
                     o, index[i], value[i], r, a, grid, dirs, coarse_block, ring_feat, window,
-                    n_interior, K, inv_at,
+                    n_interior, K, inv_at, kinds,
                 )  # fmt: skip
                 index[i, m:] = 0
                 value[i, m:] = 0
@@ -86,46 +88,47 @@ if HAVE_NUMBA:
                     index_spare[i, :] = index[i]
                     value_spare[i, :] = value[i]
 
+    # bit index of a power of two below 2**32: _DEBRUIJN[((low * 0x077CB531) % 2**32) >> 27]
+    _DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 31, 27, 13,
+                          23, 21, 19, 16, 7, 26, 12, 18, 6, 11, 5, 10, 9], dtype=np.int64)  # fmt: skip
+
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _row_index(
-        o, index, value, r, a, grid, dirs, coarse_block, ring_feat, window, n_interior, K, inv_at
+        o, index, value, r, a, grid, dirs, coarse_block, ring_feat, window, n_interior, K, inv_at,
+        kinds,
     ):  # fmt: skip
         """Writes the non-zero columns of the filled row ``o`` in ascending order (and their
         values); returns how many. The column ranges come in order: local view, coarse view,
         inventory, facing. The local view's columns rise with the window slot; the coarse
-        view's (interior cells, then the ring) are deduplicated (marked 2 in ``o`` while
-        collected) and insertion-sorted; so no pass over the whole row is needed."""
+        view's kinds are collected as bit masks per block (``kinds``, scratch: 32 kinds a
+        word), then read out block by block, lowest kind first (the lowest set bit's index by
+        a de Bruijn product): ascending, each column once, without a sort."""
         m = 0
         for w in range(window.shape[1]):
             g = grid[r, window[a, w]]
             if g < K:
                 index[m] = w * K + g
                 m += 1
-        start = m
         coarse_at = 25 * K
+        kinds[:] = 0
         for c in range(n_interior):
             g = grid[r, c]
             if g < K:
-                f = coarse_at + coarse_block[a, c] * K + g
-                if o[f] == 1:
-                    o[f] = 2
-                    index[m] = f
-                    m += 1
+                kinds[coarse_block[a, c], g >> 5] |= 1 << (g & 31)
         for j in range(ring_feat.shape[1]):
-            f = ring_feat[a, j]
-            if o[f] == 1:
-                o[f] = 2
-                index[m] = f
-                m += 1
-        for j in range(start + 1, m):  # insertion sort of the coarse columns
-            f = index[j]
-            k = j - 1
-            while k >= start and index[k] > f:
-                index[k + 1] = index[k]
-                k -= 1
-            index[k + 1] = f
-        for j in range(start, m):
-            o[index[j]] = 1
+            f = ring_feat[a, j] - coarse_at
+            b = f // K
+            g = f - b * K
+            kinds[b, g >> 5] |= 1 << (g & 31)
+        for b in range(25):
+            for word in range(kinds.shape[1]):
+                bits = kinds[b, word]
+                base = coarse_at + b * K + 32 * word
+                while bits:
+                    low = bits & -bits  # < 2**32: the product below stays in int64
+                    index[m] = base + _DEBRUIJN[((low * 0x077CB531) & 0xFFFFFFFF) >> 27]
+                    m += 1
+                    bits ^= low
         for k in range(K):
             if o[inv_at + k] != 0:
                 index[m] = inv_at + k

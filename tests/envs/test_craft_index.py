@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
+import yaml
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 from torchrl_sketch.envs import CraftEnv
 from torchrl_sketch.envs.craft import kernels
+from torchrl_sketch.envs.craft import rules as craft_rules
 
 from torchrl_sketch import SketchEnv
 
@@ -57,9 +61,18 @@ def test_index_and_value_reproduce_the_observation(backend: str):
         check_index(env, td)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_a_grid_packed_full_stays_within_the_width(backend: str):
-    env = CraftEnv(batch_size=[2], seed=0, backend=backend, emit_index=True)
+def many_kinds_rules(extra: int) -> dict:
+    """The paper's rules with ``extra`` more grabbable kinds (past 32 kinds: the kernel's
+    coarse view keeps its kinds in words of 32 bits)."""
+    data = yaml.safe_load((Path(craft_rules.__file__).parent.parent / "data" / "craft.yaml")
+                          .read_text())  # fmt: skip
+    data["kinds"] = [*data["kinds"], *(f"ore_{i}" for i in range(extra))]
+    data["glyphs"] = {f"ore_{i}": chr(0x100 + i) for i in range(extra)}  # distinct, unused
+    return data
+
+
+def packed_layout(env: CraftEnv) -> TensorDict:
+    """Two worlds whose interior cells each hold a kind other than their neighbours'."""
     r = env.rules
     kinds = [k for k in range(r.n_kinds) if k != r.kind(r.boundary)]
     grid = torch.full((2, 10, 10), r.kind(r.boundary), dtype=torch.long)
@@ -77,10 +90,31 @@ def test_a_grid_packed_full_stays_within_the_width(backend: str):
         },
         batch_size=[2],
     )
-    td = env.reset(TensorDict({"layout": layout}, batch_size=[2]))
+    return TensorDict({"layout": layout}, batch_size=[2])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_grid_packed_full_stays_within_the_width(backend: str):
+    env = CraftEnv(batch_size=[2], seed=0, backend=backend, emit_index=True)
+    td = env.reset(packed_layout(env))
     check_index(env, td)
     nnz = (td["observation"] != 0).sum(1)
     assert int(nnz.min()) > env.index_width - 30  # a tight case, not an empty one
+
+
+@pytest.mark.parametrize("extra", [12, 13, 30])  # 32, 33 and 50 kinds
+def test_more_than_32_kinds_index_alike_on_both_backends(extra: int):
+    envs = [CraftEnv(batch_size=[2], seed=0, backend=be, emit_index=True,
+                     rules=many_kinds_rules(extra)) for be in BACKENDS]  # fmt: skip
+    assert envs[0].n_kinds == 20 + extra
+    tds = [env.reset(packed_layout(env)) for env in envs]
+    for env, td in zip(envs, tds):
+        check_index(env, td)
+        K = env.n_kinds
+        coarse = td["observation"][:, 25 * K : 50 * K].nonzero()[:, 1]
+        assert (coarse % K >= 32).any() == (K > 32)  # kinds past the first word are seen
+    for k in KEYS:
+        assert torch.equal(tds[0][k], tds[-1][k]), k
 
 
 def test_both_backends_emit_identical_tensors():
