@@ -12,7 +12,8 @@ Usage:
     python benchmarks/carry_runs.py save outputs/experiments/fig3b_faithful [...] [--max-mb 2]
     python benchmarks/carry_runs.py restore results/resume/fig3b_faithful [...] [--force]
 
-``save`` refuses a checkpoint larger than ``--max-mb`` once compressed (a crafting run's 8.7 MB
+``save`` prints each run's counters (updates, env steps, episodes, minutes, calls) for the
+README's row, and refuses a checkpoint larger than ``--max-mb`` once compressed (a crafting run's 8.7 MB
 is 5.1 MB compressed and does not belong in git history: finish those runs within a session;
 a Q automaton's maze run with its replay buffer, 14 MB at 60k transitions, is 0.7 MB). ``restore`` leaves a run that
 already has a checkpoint alone unless ``--force``. Save right after the runs wrote their
@@ -51,6 +52,20 @@ def _updates(checkpoint: Path) -> int | None:
                    ["counters"]["updates"])  # fmt: skip
     except Exception:  # missing, damaged or being replaced
         return None
+
+
+def summary(checkpoint: Path) -> str:
+    """A run's counters as ``results/resume/README.md`` quotes them: updates, env steps,
+    episodes, minutes of training and calls (those the checkpoint holds)."""
+    import torch
+
+    c = torch.load(checkpoint, weights_only=False, map_location="cpu").get("counters", {})
+    parts = [(f"{c['updates']:,} updates" if "updates" in c else None),
+             (f"{c['frames'] / 1e6:.1f}M env steps" if "frames" in c else None),
+             (f"{c['episodes'] / 1e6:.2f}M episodes" if "episodes" in c else None),
+             (f"{float(c['elapsed']) / 60:.1f} min" if "elapsed" in c else None),
+             (f"{c['calls']} calls" if "calls" in c else None)]  # fmt: skip
+    return ", ".join(p for p in parts if p) or "no counters"
 
 
 def _members(runs: Path, state: Path) -> dict[str, Path]:
@@ -105,9 +120,12 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
     for old in dest.glob("*.pt*"):  # an earlier save's runs (since finished) do not linger
         old.unlink()
     out = [Path(shutil.copy2(runs / "manifest.json", dest / "manifest.json"))]
-    for _, name, z in packed:
+    for src, name, z in packed:
         (dest / f"{name}.gz").write_bytes(z)
         out.append(dest / f"{name}.gz")
+        if "_population_" not in name:
+            print(f"  {name.removesuffix('.pt')}: {summary(src)}; {len(z) / 2**20:.2f} MB "
+                  "compressed")  # fmt: skip
     return out
 
 

@@ -14,7 +14,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-from carry_runs import CarryError, restore, save  # noqa: E402
+from carry_runs import CarryError, restore, save, summary  # noqa: E402
 
 
 def checkpoint(path: Path, updates: int, tag: str | bytes | torch.Tensor = "") -> bytes:
@@ -117,3 +117,15 @@ def test_a_population_is_carried_from_its_state_files_update(tmp_path):
     with pytest.raises(CarryError, match="is from update 5 of modular_seed0"):
         save(runs, dest=tmp_path / "again")
     assert not (tmp_path / "again").exists()
+
+
+def test_a_saved_run_is_described_by_its_counters(tmp_path, capsys):
+    runs = sweep(tmp_path)
+    counters = {"updates": 5, "frames": 9_000_000, "episodes": 460_000, "elapsed": 900.0,
+                "calls": 2}  # fmt: skip
+    torch.save({"counters": counters}, runs / "modular_seed0" / "checkpoint.pt")  # update 5
+    save(runs, dest=tmp_path / "resume" / runs.name)
+    line = "modular_seed0: 5 updates, 9.0M env steps, 0.46M episodes, 15.0 min, 2 calls"
+    assert line in capsys.readouterr().out
+    torch.save({"counters": {"updates": 3}}, tmp_path / "bare.pt")
+    assert summary(tmp_path / "bare.pt") == "3 updates"
