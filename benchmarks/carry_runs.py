@@ -10,7 +10,13 @@ as they are), and the sweep's own command then resumes every run where it stoppe
 
 Usage:
     python benchmarks/carry_runs.py save outputs/experiments/fig3b_faithful [...] [--max-mb 2]
+    python benchmarks/carry_runs.py save outputs/experiments/fig3a_faithful --delta --max-mb 4
     python benchmarks/carry_runs.py restore results/resume/fig3b_faithful [...] [--force]
+
+``--delta`` stores each run's networks XOR their values at update 0 (``carry_delta.py``: the
+rows of a crafting run's sparse tables that training never touched become zeros), as
+``<run>.delta.pt.gz``; ``restore`` rebuilds the update-0 state from the checkpoint's config and
+refuses a result that differs in one bit from what was saved (restore with the code that saved).
 
 ``save`` prints each run's counters (updates, env steps, episodes, minutes, calls) for the
 README's row, and refuses a checkpoint larger than ``--max-mb`` once compressed (a crafting run's 8.7 MB
@@ -95,9 +101,51 @@ def _members(runs: Path, state: Path) -> dict[str, Path]:
     return out
 
 
-def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path]:
+def _pack(src: Path, delta: bool) -> bytes:
+    """``src``'s bytes gzip-compressed; with ``delta``, its networks XOR their update-0
+    values first (``carry_delta.py``)."""
+    if not delta:
+        return gzip.compress(src.read_bytes(), 6, mtime=0)
+    import io
+
+    import torch
+    from carry_delta import DeltaError
+    from carry_delta import delta as xor_delta
+
+    try:
+        packed = xor_delta(torch.load(src, weights_only=False, map_location="cpu"))
+    except DeltaError as err:
+        raise CarryError(f"{src}: --delta: {err}") from None
+    buf = io.BytesIO()
+    torch.save(packed, buf)
+    return gzip.compress(buf.getvalue(), 6, mtime=0)
+
+
+def _unpack(src: Path) -> bytes:
+    """The checkpoint file that ``_pack`` packed into ``src``."""
+    raw = gzip.decompress(src.read_bytes())
+    if not src.name.endswith(".delta.pt.gz"):
+        return raw
+    import io
+
+    import torch
+    from carry_delta import DeltaError, undelta
+
+    try:
+        state = undelta(torch.load(io.BytesIO(raw), weights_only=False, map_location="cpu"))
+    except DeltaError as err:
+        raise CarryError(f"{src}: {err}") from None
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    return buf.getvalue()
+
+
+def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None,
+         delta: bool = False) -> list[Path]:  # fmt: skip
     """Copies ``runs``' unfinished runs (a checkpoint, no ``result.json``), its population
-    state files and its manifest to ``dest`` (default ``results/resume/<runs.name>``)."""
+    state files and its manifest to ``dest`` (default ``results/resume/<runs.name>``).
+    ``delta``: the runs' checkpoints as their difference from update 0 (``carry_delta.py``:
+    a crafting run's untouched table rows compress away; restored with the same code)."""
     if not (runs / "manifest.json").is_file():
         raise CarryError(
             f"{str(runs)!r} is not a sweep folder of experiments.py (no manifest.json)"
@@ -108,10 +156,11 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
     member = {}
     for state in states:
         member.update(_members(runs, state))
-    files = [(member.get(d.name, d / "checkpoint.pt"), f"{d.name}.pt") for d in todo]
-    files += [(p, p.name) for p in states]
+    ext = ".delta.pt" if delta else ".pt"
+    files = [(member.get(d.name, d / "checkpoint.pt"), f"{d.name}{ext}") for d in todo]
     dest = RESUME / runs.name if dest is None else dest
-    packed = [(src, name, gzip.compress(src.read_bytes(), 6, mtime=0)) for src, name in files]
+    packed = [(src, name, _pack(src, delta)) for src, name in files]
+    packed += [(p, p.name, _pack(p, False)) for p in states]  # the worlds' state: as it is
     big = [f"{src} ({len(z) / 2**20:.1f} MB compressed)" for src, _, z in packed
            if len(z) > max_mb * 2**20]  # fmt: skip
     if big:
@@ -124,8 +173,10 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None) -> list[Path
         (dest / f"{name}.gz").write_bytes(z)
         out.append(dest / f"{name}.gz")
         if "_population_" not in name:
-            print(f"  {name.removesuffix('.pt')}: {summary(src)}; {len(z) / 2**20:.2f} MB "
-                  "compressed")  # fmt: skip
+            print(
+                f"  {name.removesuffix('.pt').removesuffix('.delta')}: {summary(src)}; "
+                f"{len(z) / 2**20:.2f} MB compressed{' (--delta)' if delta else ''}"
+            )
     return out
 
 
@@ -141,7 +192,8 @@ def restore(saved: Path, force: bool = False, dest: Path | None = None) -> list[
         if "_population_" in name:
             plan.append((f, dest / name))
         else:
-            plan.append((f, dest / name.removesuffix(".pt") / "checkpoint.pt"))
+            run = name.removesuffix(".pt").removesuffix(".delta")
+            plan.append((f, dest / run / "checkpoint.pt"))
     there = [str(t) for s, t in plan if t.suffix == ".pt" and t.exists()]
     if there and not force:
         raise CarryError(f"already there (--force replaces them): {', '.join(there)}")
@@ -149,7 +201,7 @@ def restore(saved: Path, force: bool = False, dest: Path | None = None) -> list[
     for src, target in plan:
         target.parent.mkdir(parents=True, exist_ok=True)
         if src.suffix == ".gz":
-            target.write_bytes(gzip.decompress(src.read_bytes()))
+            target.write_bytes(_unpack(src))
             out.append(target)
         else:
             out.append(Path(shutil.copy2(src, target)))
@@ -162,11 +214,17 @@ def main(argv: list[str] | None = None) -> list[Path]:
     p.add_argument("folders", nargs="+", type=Path)
     p.add_argument("--max-mb", type=float, default=2.0)
     p.add_argument("--force", action="store_true")
+    p.add_argument(
+        "--delta",
+        action="store_true",
+        help="save each run's networks XOR their update-0 values (rebuilt from the "
+        "checkpoint's config): a crafting run's untouched rows compress away",
+    )
     args = p.parse_args(argv)
     out = []
     try:
         for folder in args.folders:
-            done = (save(folder, args.max_mb) if args.action == "save"
+            done = (save(folder, args.max_mb, delta=args.delta) if args.action == "save"
                     else restore(folder, args.force))  # fmt: skip
             print(f"{args.action} {folder}: {len(done)} files")
             out += done
