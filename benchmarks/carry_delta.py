@@ -42,7 +42,8 @@ def initial_state(ckpt: dict[str, Any]) -> dict[str, Any]:
     try:
         trainer = Trainer(cfg, run_dir=None)
         try:
-            return {k: trainer_state(trainer)[k] for k in SECTIONS}
+            state = trainer_state(trainer)
+            return {k: state[k] for k in SECTIONS}
         finally:
             trainer.shutdown()
     finally:
@@ -121,7 +122,3 @@ def undelta(saved: dict[str, Any], init: dict[str, Any] | None = None) -> dict[s
         if k in state:
             state[k] = _walk(state[k], init.get(k), k, saved["xor"], undo=True)
     return state
-
-
-def is_delta(obj: Any) -> bool:
-    return isinstance(obj, dict) and obj.get("carry_format") == FORMAT

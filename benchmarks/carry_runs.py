@@ -101,13 +101,21 @@ def _members(runs: Path, state: Path) -> dict[str, Path]:
     return out
 
 
+def _torch_bytes(obj) -> bytes:
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
 def _pack(src: Path, delta: bool) -> bytes:
     """``src``'s bytes gzip-compressed; with ``delta``, its networks XOR their update-0
     values first (``carry_delta.py``)."""
     if not delta:
         return gzip.compress(src.read_bytes(), 6, mtime=0)
-    import io
-
     import torch
     from carry_delta import DeltaError
     from carry_delta import delta as xor_delta
@@ -116,9 +124,7 @@ def _pack(src: Path, delta: bool) -> bytes:
         packed = xor_delta(torch.load(src, weights_only=False, map_location="cpu"))
     except DeltaError as err:
         raise CarryError(f"{src}: --delta: {err}") from None
-    buf = io.BytesIO()
-    torch.save(packed, buf)
-    return gzip.compress(buf.getvalue(), 6, mtime=0)
+    return gzip.compress(_torch_bytes(packed), 6, mtime=0)
 
 
 def _unpack(src: Path) -> bytes:
@@ -135,9 +141,7 @@ def _unpack(src: Path) -> bytes:
         state = undelta(torch.load(io.BytesIO(raw), weights_only=False, map_location="cpu"))
     except DeltaError as err:
         raise CarryError(f"{src}: {err}") from None
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    return buf.getvalue()
+    return _torch_bytes(state)
 
 
 def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None,
