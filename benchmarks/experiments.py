@@ -273,9 +273,15 @@ def run(args, exp: Experiment) -> str:
                       f"{', '.join(done)}")  # fmt: skip
             launch_pending(chosen, recipe, todo, all_overrides, runs, args.launcher, args.jobs,
                            args.population)  # fmt: skip
+    partial = bool(args.arms)
+    if not args.aggregate_only:
+        # every seed the folder has run, not only this call's: a run of one seed keeps the
+        # other seeds' rows in the aggregate
+        merged = json.loads((results / "manifest.json").read_text())["seeds"]
+        partial, seeds = partial or merged != list(seeds), merged
     if exp.name == "table1":
-        return aggregate_table1(recipe, budget, seeds, results, figures, partial=bool(args.arms))
-    return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=bool(args.arms))
+        return aggregate_table1(recipe, budget, seeds, results, figures, partial=partial)
+    return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=partial)
 
 
 def _seeds(text: str) -> list[int]:

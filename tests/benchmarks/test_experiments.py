@@ -240,6 +240,18 @@ def test_arms_runs_the_named_arms_only_and_aggregates_every_finished_run(smoke, 
     assert all(arm in line for arm in ("modular", "joint", "q_automaton"))
 
 
+def test_a_run_of_one_more_seed_keeps_every_earlier_seed_in_the_aggregate(smoke, tmp_path):
+    root = copy_of(smoke, tmp_path, "fig3b")
+    results = root / "results" / "fig3b_fast"
+    before = pd.read_csv(results / "final.csv").set_index("arm")
+    main(["fig3b", *SMOKE, "--root", str(root), "--arms", "joint", "--seeds", "1"])
+    after = pd.read_csv(results / "final.csv").set_index("arm")
+    assert read(results / "manifest.json")["seeds"] == [0, 1]
+    assert after.loc["joint", "runs"] == 2 and (results / "joint_seed1.json").is_file()
+    others = [arm for arm in before.index if arm != "joint"]
+    pd.testing.assert_frame_equal(after.loc[others], before.loc[others])
+
+
 def test_a_run_made_outside_the_sweep_joins_it(tmp_path):
     """cliff_multitask.py with the sweep's overrides trains the same config as fig3c's job:
     ``--adopt`` checks it, puts it in the job's folder, and the sweep resumes and counts it."""
