@@ -156,12 +156,14 @@ def check_folder(folder: Path, new: dict, what: str, config: bool = True) -> Non
         )
 
 
-def write_manifest(folder: Path, new: dict) -> None:
+def write_manifest(folder: Path, new: dict) -> list[int]:
+    """Writes ``new`` with the seeds of every call so far; returns those seeds."""
     path = folder / "manifest.json"
     old = json.loads(path.read_text()) if path.is_file() else {}
     seeds = sorted(set(old.get("seeds", [])) | set(new["seeds"]))
     folder.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({**new, "seeds": seeds}, indent=1))
+    return seeds
 
 
 def check_runs(exp: Experiment, recipe: str, seeds, overrides: list[str], runs: Path) -> None:
@@ -249,6 +251,7 @@ def run(args, exp: Experiment) -> str:
     require_rliable()  # before hours of runs, not at their aggregation
     if args.aggregate_only:
         seeds = args.seeds or json.loads((results / "manifest.json").read_text())["seeds"]
+        partial = bool(args.arms)
     else:
         seeds = manifest["seeds"]
         chosen = replace(exp, arms={k: exp.arms[k] for k in args.arms or exp.arms
@@ -259,8 +262,8 @@ def run(args, exp: Experiment) -> str:
             if exp.name == "table1":
                 raise ExperimentError("--adopt: table1's runs are generalization.py's, not jobs")
             adopt(exp, recipe, seeds, all_overrides, runs, results, args.adopt)
-        for folder in (results, runs):
-            write_manifest(folder, manifest)
+        write_manifest(runs, manifest)
+        merged = write_manifest(results, manifest)
         if exp.name == "table1":
             agents = tuple(args.arms or TABLE1_AGENTS)
             run_table1(recipe, seeds, overrides, budget, results, runs, args.launcher, args.jobs,
@@ -273,12 +276,9 @@ def run(args, exp: Experiment) -> str:
                       f"{', '.join(done)}")  # fmt: skip
             launch_pending(chosen, recipe, todo, all_overrides, runs, args.launcher, args.jobs,
                            args.population)  # fmt: skip
-    partial = bool(args.arms)
-    if not args.aggregate_only:
-        # every seed the folder has run, not only this call's: a run of one seed keeps the
-        # other seeds' rows in the aggregate
-        merged = json.loads((results / "manifest.json").read_text())["seeds"]
-        partial, seeds = partial or merged != list(seeds), merged
+        # the aggregate covers every seed the results folder has run, not only this call's:
+        # a run of one seed keeps the other seeds' rows
+        partial, seeds = bool(args.arms) or merged != seeds, merged
     if exp.name == "table1":
         return aggregate_table1(recipe, budget, seeds, results, figures, partial=partial)
     return aggregate(exp, recipe, budget, seeds, runs, results, figures, partial=partial)
