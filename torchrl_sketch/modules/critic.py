@@ -26,6 +26,7 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from torchrl_sketch.modules.fastops import Tanh
 from torchrl_sketch.modules.norm import RunningNorm
 from torchrl_sketch.modules.sparse import embedding_sum, feature_keys, sparse_dot
 
@@ -182,7 +183,7 @@ class TaskMLPCritic(nn.Module):
         self.norm = RunningNorm(in_dim) if norm is None else norm
         layers: list[nn.Module] = []
         for a, b in zip([in_dim, *hidden[:-1]], hidden):
-            layers += [nn.Linear(a, b), nn.Tanh()]
+            layers += [nn.Linear(a, b), Tanh()]  # faster than nn.Tanh on the CPU (fastops)
         outputs = (n_tasks if variant == "task+state" else 1) * self.n_steps
         layers.append(nn.Linear(hidden[-1], outputs))
         self.sparse = bool(sparse)

@@ -74,8 +74,11 @@ if HAVE_NUMBA:
         return m
 
     # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
-    # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower)
-    @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
+    # ``out[i, c]`` or a ``range(c0, c1)`` loop runs about four times slower). Contraction
+    # into fused multiply-adds but no reassociation: each output is summed in entry order,
+    # whether its entries come four to a pass over the row or one
+    @numba.njit(nogil=True, cache=True, boundscheck=False,
+                fastmath={"contract", "nsz", "arcp", "ninf", "nnan"})  # fmt: skip
     def _sum_rows(lo, hi, index, value, offset, table, bias, bias_index, out, bad):
         # out[r] = bias[bias_index[r]] + sum_w value[r, w] * table[offset[r] + index[r, w]];
         # a row that would read outside table or bias is flagged in bad[r] and left unwritten
@@ -94,11 +97,25 @@ if HAVE_NUMBA:
                 continue
             o = out[r, :]
             o[:] = bias[b, :]
-            for k in range(m):  # a zero inside adds 0 (a branch here
-                v = value[r, k]  # measured 2.5 times slower: the loop is not vectorized)
+            k = 0  # a zero inside adds 0 (a branch on it measured 2.5 times slower)
+            while k + 4 <= m:  # four entries per pass: a quarter of the loads and stores of o
+                v0, v1, v2, v3 = value[r, k], value[r, k + 1], value[r, k + 2], value[r, k + 3]
+                t0 = table[base + index[r, k], :]
+                t1 = table[base + index[r, k + 1], :]
+                t2 = table[base + index[r, k + 2], :]
+                t3 = table[base + index[r, k + 3], :]
+                for c in range(h):
+                    x = o[c] + v0 * t0[c]
+                    x = x + v1 * t1[c]
+                    x = x + v2 * t2[c]
+                    o[c] = x + v3 * t3[c]
+                k += 4
+            while k < m:
+                v = value[r, k]
                 t = table[base + index[r, k], :]
                 for c in range(h):
                     o[c] += v * t[c]
+                k += 1
 
     @numba.njit(nogil=True, cache=True, boundscheck=False, fastmath=True)
     def _scatter_rows(index, value, offset, grad, bias_index, out, out_bias):
