@@ -76,6 +76,12 @@ def _train(cfg, random_below, every_task, min_mean, factor, limit):
     print(f"random {random_policy.tolist()} -> trained {trained.tolist()} "
           f"after {trainer.episodes} episodes, {trainer.updates} updates, {minutes:.2f} min")  # fmt: skip
     assert minutes < limit
+    want = cfg["collector"]["max_updates"]
+    assert trainer.updates == want, (
+        f"the time cap ({cfg['collector']['max_minutes']} min) stopped training at "
+        f"{trainer.updates} of {want} updates: the machine is slower or busier than this test's "
+        "budget, so its learning bar below would not be a fair one"
+    )
     assert float(random_policy.mean()) < random_below
     assert float(trained.mean()) > max(min_mean, factor * float(random_policy.mean()))
     if every_task:
