@@ -6,6 +6,7 @@
 - :mod:`.gaussian`: continuous subpolicies (clipped Gaussian torques and a STOP head);
 - :mod:`.critic`: task-conditioned critics, linear (the paper's) and MLP;
 - :mod:`.norm`: running observation statistics;
+- :mod:`.sparse`, :mod:`.fastops`: the compiled sparse first layers, the critics' faster ``tanh``;
 - baselines: :mod:`.joint` (one policy over the sketch's encoding), :mod:`.qnet` (the Q
   automaton's network), :mod:`.options` (the option-critic's options and option values).
 """
