@@ -265,23 +265,25 @@ class _QuickWinsEnv:
         self.task_probs = torch.ones(2)
         self.gen = torch.Generator().manual_seed(0)
 
-    def _new(self, rows):
+    def _new(self, rows, task=None):
         if not rows.any():
             return
-        self.task[rows] = torch.multinomial(
-            self.task_probs, int(rows.sum()), True, generator=self.gen
+        self.task[rows] = (
+            torch.multinomial(self.task_probs, int(rows.sum()), True, generator=self.gen)
+            if task is None
+            else task[rows]
         )
         self.win[rows] = torch.rand(int(rows.sum()), generator=self.gen) < 0.5
         self.left[rows] = torch.where(self.win[rows], 1, 10)
 
-    def reset(self):
+    def reset(self, td=None):
         n = self.batch_size[0]
         self.task, self.win, self.left = (
             torch.zeros(n, dtype=torch.long),
             torch.zeros(n, dtype=torch.bool),
             torch.zeros(n, dtype=torch.long),
         )
-        self._new(torch.ones(n, dtype=torch.bool))
+        self._new(torch.ones(n, dtype=torch.bool), None if td is None else td["task"])
         return TensorDict({"task": self.task.clone()}, batch_size=self.batch_size)
 
     def step_and_maybe_reset(self, td):

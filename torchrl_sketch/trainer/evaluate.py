@@ -7,12 +7,15 @@ import time
 from collections.abc import Callable
 
 import torch
+from tensordict import TensorDict
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_sketch.sketch import SketchEnv
 
-__all__ = ["EVAL_MODES", "exploration_for", "evaluate", "final_episodes", "final_minutes"]
+__all__ = [
+    "EVAL_MODES", "deal_tasks", "exploration_for", "evaluate", "final_episodes", "final_minutes"
+]  # fmt: skip
 
 EVAL_MODES = {"sample": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC}
 
@@ -45,6 +48,37 @@ def final_minutes(cfg) -> float | None:
     return None if budget is None else max(1.0, 0.1 * budget)
 
 
+def deal_tasks(count: torch.Tensor, episodes_per_task: int, n_rows: int) -> torch.Tensor:
+    """The task of each of ``n_rows`` rows in an evaluation round: the episodes still owed
+    (``episodes_per_task - count`` of each task) dealt evenly, the next episode to the task
+    with the fewest counted, ties by task index; rows beyond what is owed deal the owed
+    episodes again (they are counted too, as a drawn round's overshoot is).
+
+    Args:
+        count: ``(n_tasks,)`` episodes counted so far per task.
+        episodes_per_task: episodes wanted per task.
+        n_rows: rows in the round (``>= 1``).
+
+    Returns:
+        long ``(n_rows,)`` task indices; some task still short of ``episodes_per_task`` must
+        exist.
+
+    Example (3 tasks, 4 rows; the first task already has its 2):
+        >>> deal_tasks(torch.tensor([2.0, 0.0, 1.0]), 2, 4).tolist()
+        [1, 1, 2, 1]
+    """
+    count = count.long()
+    owed = (episodes_per_task - count).clamp_min(0)
+    if int(owed.sum()) == 0:
+        raise ValueError(f"deal_tasks: no task owes an episode (counts {count.tolist()})")
+    task = torch.repeat_interleave(torch.arange(count.numel()), owed)
+    # the k-th owed episode of task t becomes that task's (count_t + k)-th: deal by it
+    first = torch.cumsum(owed, 0) - owed
+    nth = count[task] + torch.arange(task.numel()) - first[task]
+    slots = task[torch.sort(nth * count.numel() + task).indices]
+    return slots.repeat(-(-n_rows // slots.numel()))[:n_rows]
+
+
 @torch.no_grad()
 def evaluate(
     env: SketchEnv,
@@ -64,8 +98,10 @@ def evaluate(
     The success is ``("next", "success")`` where the env writes it (worlds with a shaped
     reward), else the final reward.
 
-    Runs in rounds: every row starts one episode (tasks drawn uniformly among the tasks still
-    short of ``episodes_per_task``) and the round ends when every row has finished it. Only
+    Runs in rounds: every row starts one episode (the episodes still owed dealt evenly among
+    the rows, :func:`deal_tasks`, so that ``episodes_per_task`` times the number of tasks
+    episodes take as few rounds as the rows allow) and the round ends when every row has
+    finished it. Only
     that first episode of each row counts, so quick episodes (often the successes) are not
     over-represented, as they would be if episodes were counted as they finish. Where the env
     ``supports_partial_steps`` (the cliff world's layer), the rows that have finished are left
@@ -77,9 +113,9 @@ def evaluate(
     the episodes counted per task, so a caller can tell a short evaluation from a full one.
     """
     n_tasks = len(env.task_names)
+    n_rows = env.batch_size[0]
     wins = torch.zeros(n_tasks)
     count = torch.zeros(n_tasks)
-    short = torch.ones(n_tasks)
     steps = 0
     partial = getattr(env, "supports_partial_steps", False)
 
@@ -87,10 +123,10 @@ def evaluate(
         return steps < max_steps and (deadline is None or time.monotonic() < deadline)
 
     with set_exploration_type(exploration_for(mode)):
-        while short.sum() > 0 and more():
-            env.task_probs = short
-            td = env.reset()
-            pending = torch.ones(env.batch_size[0], dtype=torch.bool, device=env.device)
+        while bool((count < episodes_per_task).any()) and more():
+            task = deal_tasks(count, episodes_per_task, n_rows).to(env.device)
+            td = env.reset(TensorDict({"task": task}, batch_size=env.batch_size, device=env.device))
+            pending = torch.ones(n_rows, dtype=torch.bool, device=env.device)
             while pending.any() and more():
                 td = actor(td)
                 if partial:
@@ -107,7 +143,6 @@ def evaluate(
                     pending &= ~done
                     if progress is not None:
                         progress(int(count.clamp(max=episodes_per_task).sum()))
-            short = (count < episodes_per_task).float()
     if counts is not None:
         counts.copy_(count)
     return wins / count.clamp_min(1)
