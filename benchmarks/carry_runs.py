@@ -18,6 +18,10 @@ rows of a crafting run's sparse tables that training never touched become zeros)
 ``<run>.delta.pt.gz``; ``restore`` rebuilds the update-0 state from the checkpoint's config and
 refuses a result that differs in one bit from what was saved (restore with the code that saved).
 
+Table 1's runs (``table1_<recipe>/<run>/train/`` and ``.../adapt/``) are carried phase by
+phase, as ``<run>.train.pt.gz`` and ``<run>.adapt.pt.gz``; an adaptation's checkpoint always as
+it is (``--delta`` would rebuild its update 0 from the training phase's checkpoint).
+
 ``save`` prints each run's counters (updates, env steps, episodes, minutes, calls) for the
 README's row, and refuses a checkpoint larger than ``--max-mb`` once compressed (a crafting run's 8.7 MB
 is 5.1 MB compressed and does not belong in git history: finish those runs within a session;
@@ -39,8 +43,23 @@ RESUME = ROOT / "results" / "resume"
 OUTPUTS = ROOT / "outputs" / "experiments"
 
 
+# where a run keeps its checkpoints: its own folder (the figures' sweeps), Table 1's phases
+PHASES = ("", "train", "adapt")
+
+
 class CarryError(RuntimeError):
     pass
+
+
+def _checkpoints(run: Path) -> list[tuple[str, Path]]:
+    """``(phase, checkpoint.pt)`` of each phase of ``run`` that has one."""
+    return [(ph, run / ph / "checkpoint.pt") for ph in PHASES
+            if (run / ph / "checkpoint.pt").is_file()]  # fmt: skip
+
+
+def _trained_in(run: Path) -> Path:
+    """The folder of ``run``'s training checkpoints: ``train/`` for Table 1's runs."""
+    return run / "train" if (run / "train").is_dir() else run
 
 
 def _finished(runs: Path, state: Path) -> bool:
@@ -88,14 +107,15 @@ def _members(runs: Path, state: Path) -> dict[str, Path]:
         run = runs / f"{arm}_seed{seed}"
         if (run / "result.json").is_file():
             continue
-        for ckpt in (run / "checkpoint.pt", run / "checkpoint.prev.pt"):
+        where = _trained_in(run)
+        for ckpt in (where / "checkpoint.pt", where / "checkpoint.prev.pt"):
             if _updates(ckpt) == want:
-                out[run.name] = ckpt
+                out[where / "checkpoint.pt"] = ckpt
                 break
         else:
             raise CarryError(
                 f"{str(state)!r} is from update {want} of {run.name}, and neither "
-                f"{str(run / 'checkpoint.pt')!r} nor its previous checkpoint is: copy again "
+                f"{str(where / 'checkpoint.pt')!r} nor its previous checkpoint is: copy again "
                 "after the population's next save"
             )
     return out
@@ -154,16 +174,19 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None,
         raise CarryError(
             f"{str(runs)!r} is not a sweep folder of experiments.py (no manifest.json)"
         )
-    todo = [d for d in sorted(runs.iterdir())
-            if (d / "checkpoint.pt").is_file() and not (d / "result.json").is_file()]  # fmt: skip
+    todo = [(d, ph, ckpt) for d in sorted(runs.iterdir()) if d.is_dir()
+            and not (d / "result.json").is_file() for ph, ckpt in _checkpoints(d)]  # fmt: skip
     states = [p for p in sorted(runs.glob("*_population_seeds*.pt")) if not _finished(runs, p)]
     member = {}
     for state in states:
         member.update(_members(runs, state))
-    ext = ".delta.pt" if delta else ".pt"
-    files = [(member.get(d.name, d / "checkpoint.pt"), f"{d.name}{ext}") for d in todo]
+    files = []
+    for d, ph, ckpt in todo:
+        xor = delta and ph != "adapt"
+        name = f"{d.name}{'.' + ph if ph else ''}{'.delta' if xor else ''}.pt"
+        files.append((member.get(ckpt, ckpt), name, xor))
     dest = RESUME / runs.name if dest is None else dest
-    packed = [(src, name, _pack(src, delta)) for src, name in files]
+    packed = [(src, name, _pack(src, xor)) for src, name, xor in files]
     packed += [(p, p.name, _pack(p, False)) for p in states]  # the worlds' state: as it is
     big = [f"{src} ({len(z) / 2**20:.1f} MB compressed)" for src, _, z in packed
            if len(z) > max_mb * 2**20]  # fmt: skip
@@ -179,7 +202,7 @@ def save(runs: Path, max_mb: float = 2.0, dest: Path | None = None,
         if "_population_" not in name:
             print(
                 f"  {name.removesuffix('.pt').removesuffix('.delta')}: {summary(src)}; "
-                f"{len(z) / 2**20:.2f} MB compressed{' (--delta)' if delta else ''}"
+                f"{len(z) / 2**20:.2f} MB compressed{' (--delta)' if '.delta.' in name else ''}"
             )
     return out
 
@@ -196,8 +219,10 @@ def restore(saved: Path, force: bool = False, dest: Path | None = None) -> list[
         if "_population_" in name:
             plan.append((f, dest / name))
         else:
-            run = name.removesuffix(".pt").removesuffix(".delta")
-            plan.append((f, dest / run / "checkpoint.pt"))
+            run, _, phase = name.removesuffix(".pt").removesuffix(".delta").partition(".")
+            if phase not in PHASES:
+                raise CarryError(f"{str(f)!r}: phase {phase!r}, expected one of {PHASES[1:]}")
+            plan.append((f, dest / run / phase / "checkpoint.pt"))
     there = [str(t) for s, t in plan if t.suffix == ".pt" and t.exists()]
     if there and not force:
         raise CarryError(f"already there (--force replaces them): {', '.join(there)}")

@@ -129,3 +129,38 @@ def test_a_saved_run_is_described_by_its_counters(tmp_path, capsys):
     assert line in capsys.readouterr().out
     torch.save({"counters": {"updates": 3}}, tmp_path / "bare.pt")
     assert summary(tmp_path / "bare.pt") == "3 updates"
+
+
+def test_table1_runs_are_carried_phase_by_phase(tmp_path):
+    runs = tmp_path / "runs" / "table1_faithful"
+    (runs / "independent_seed0" / "train").mkdir(parents=True)  # training, as a population
+    (runs / "independent_seed1" / "adapt").mkdir(parents=True)  # trained, now adapting
+    (runs / "independent_seed1" / "train").mkdir()
+    checkpoint(runs / "independent_seed0" / "train" / "checkpoint.pt", 7, "s0 train")
+    checkpoint(runs / "independent_seed1" / "train" / "checkpoint.pt", 9, "s1 train")
+    checkpoint(runs / "independent_seed1" / "adapt" / "checkpoint.pt", 3, "s1 adapt")
+    torch.save({"updates": [7, 9], "seeds": [0, 1], "population": {}},
+               runs / "independent_population_seeds0-1.pt")  # fmt: skip
+    (runs / "manifest.json").write_text(json.dumps({"experiment": "table1"}))
+    saved = save(runs, dest=tmp_path / "resume" / runs.name)
+    assert sorted(p.name for p in saved) == [
+        "independent_population_seeds0-1.pt.gz", "independent_seed0.train.pt.gz",
+        "independent_seed1.adapt.pt.gz", "independent_seed1.train.pt.gz", "manifest.json"]  # fmt: skip
+    restore(tmp_path / "resume" / runs.name, dest=tmp_path / "fresh")
+    for phase in ("independent_seed0/train", "independent_seed1/train", "independent_seed1/adapt"):
+        name = f"{phase}/checkpoint.pt"
+        assert (tmp_path / "fresh" / name).read_bytes() == (runs / name).read_bytes()
+    # the population's state names update 7 of seed 0: its previous checkpoint if the newer
+    # one is ahead of the state file
+    train = runs / "independent_seed0" / "train"
+    prev = (train / "checkpoint.pt").replace(train / "checkpoint.prev.pt").read_bytes()
+    checkpoint(train / "checkpoint.pt", 8, "ahead")
+    save(runs, dest=tmp_path / "resume2")
+    restore(tmp_path / "resume2", dest=tmp_path / "fresh2")
+    assert (
+        tmp_path / "fresh2" / "independent_seed0" / "train" / "checkpoint.pt"
+    ).read_bytes() == prev
+    # a name with a phase this layout does not have is refused
+    (tmp_path / "resume2" / "independent_seed2.warmup.pt.gz").write_bytes(b"")
+    with pytest.raises(CarryError, match=r"phase 'warmup', expected one of \('train', 'adapt'\)"):
+        restore(tmp_path / "resume2", dest=tmp_path / "fresh3")
