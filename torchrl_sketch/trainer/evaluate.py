@@ -60,8 +60,10 @@ def deal_tasks(count: torch.Tensor, episodes_per_task: int, n_rows: int) -> torc
         n_rows: rows in the round (``>= 1``).
 
     Returns:
-        long ``(n_rows,)`` task indices; some task still short of ``episodes_per_task`` must
-        exist.
+        long ``(n_rows,)`` task indices.
+
+    Raises:
+        ValueError: no task is short of ``episodes_per_task``.
 
     Example (3 tasks, 4 rows; the first task already has its 2):
         >>> deal_tasks(torch.tensor([2.0, 0.0, 1.0]), 2, 4).tolist()
