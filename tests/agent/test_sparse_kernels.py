@@ -1,7 +1,10 @@
 """The compiled sparse first layer against ``embedding_bag``: values, gradients, padding, threads."""
 
+import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from torch import nn
 
 from torchrl_sketch.modules import sparse
@@ -166,3 +169,15 @@ def test_the_graph_free_path_gives_the_same_bits_and_the_same_refusals():
     assert torch.equal(free, with_graph.detach()) and torch.equal(frozen, free)
     with torch.no_grad(), pytest.raises(ValueError, match="bias_index 3 outside 0..2"):
         embedding_sum(index, value, table, sym * 50, bias, sym + 1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([0.0, -0.0, 1.0, -2.5, float("nan"), 1e-30]), min_size=1,
+                max_size=40))  # fmt: skip
+def test_a_rows_width_ends_at_its_last_non_zero(entries):
+    # the kernels sum the entries up to a row's last non-zero (zeros inside included)
+    value = np.array([entries, entries[::-1]], dtype=np.float32)
+    for r in range(2):
+        row = value[r]
+        want = max((k + 1 for k in range(len(row)) if row[k] != 0.0), default=0)
+        assert sparse._width(value, r) == want, row

@@ -17,6 +17,7 @@ first and costs about three times more. Without numba, or where the values need 
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -67,10 +68,17 @@ def _rows(index: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch
 if HAVE_NUMBA:
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
-    def _width(value, r):  # entries up to the row's last non-zero: the padding costs a scan
-        m = value.shape[1]
-        while m > 0 and value[r, m - 1] == 0.0:
-            m -= 1
+    def _width(value, r):
+        # entries up to the row's last non-zero (the padding after it is skipped): a pass over
+        # the whole row without an early exit, which vectorizes (scanning back from the end
+        # over the padding cost 0.31 µs a row, 25 times more)
+        # float32 values (``_rows``) read as their bits: +-0 is zero, a NaN is not, whatever
+        # the calling kernel's fastmath flags assume (a float ``!=`` inlined there lost NaNs)
+        bits = value[r, :].view(np.uint32)
+        m = 0
+        for k in range(bits.shape[0]):
+            if bits[k] & 0x7FFFFFFF:
+                m = k + 1
         return m
 
     # the inner loops run over 1-D slices from 0, the form numba vectorizes (an indexed
