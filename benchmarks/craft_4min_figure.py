@@ -16,7 +16,12 @@ import argparse
 import json
 import re
 import statistics
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from experiment_figures import _pyplot, _save  # noqa: E402  (the experiments' PNG + SVG saving)
 
 ROOT = Path(__file__).resolve().parents[1]
 BAR, MINUTES = 0.89, 4.0
@@ -47,11 +52,7 @@ def load(folder: Path) -> dict[str, list[dict]]:
 
 
 def plot(groups: dict[str, list[dict]], out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(10, 5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (label, runs) in enumerate(groups.items()):
@@ -68,12 +69,7 @@ def plot(groups: dict[str, list[dict]], out: Path) -> list[Path]:
            title="crafting world, improved recipe, 4-minute runs (dots: final 500-episode evaluations)")  # fmt: skip
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    paths = [out.with_suffix(".png"), out.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=120)
-    with matplotlib.rc_context({"svg.fonttype": "none"}):
-        fig.savefig(paths[1])
+    paths = _save(fig, out)
     plt.close(fig)
     return paths
 
