@@ -126,8 +126,10 @@ def evaluate(
 
     with set_exploration_type(exploration_for(mode)):
         while bool((count < episodes_per_task).any()) and more():
-            task = deal_tasks(count, episodes_per_task, n_rows).to(env.device)
-            td = env.reset(TensorDict({"task": task}, batch_size=env.batch_size, device=env.device))
+            dealt = deal_tasks(count, episodes_per_task, n_rows).to(env.device)
+            td = env.reset(
+                TensorDict({"task": dealt}, batch_size=env.batch_size, device=env.device)
+            )
             pending = torch.ones(n_rows, dtype=torch.bool, device=env.device)
             while pending.any() and more():
                 td = actor(td)
