@@ -9,11 +9,14 @@ value estimation, the loss's forward, its backward, the optimizer, the rest of t
 amortised over ``eval.every`` updates. Each thread count runs in its own process.
 
 Usage:
-    python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [--overlap] [overrides ...]
+    python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [--overlap]
+        [--overlap-values] [overrides ...]
 
 ``--overlap`` also runs the same updates with ``collector.overlap=true`` (collection in a second
 thread beside the learner; its parts overlap, so only its end-to-end rate is printed, with the
-seconds the learner waited for the collector and the collector's own seconds).
+seconds the learner waited for the collector and the collector's own seconds);
+``--overlap-values`` the same with ``collector.overlap_values=true`` (the collecting thread
+also estimates the values).
 
 The machine's fill bandwidth and matmul rate, measured before and after the runs, are printed
 beside the table (machines of one class differ, and a busy neighbour slows every part). The
@@ -157,8 +160,9 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
             "torch_threads": torch.get_num_threads()}  # fmt: skip
 
 
-def overlapped(updates: int, threads: int, overrides: list[str]) -> dict:
-    """The same run with ``collector.overlap=true``: end to end only."""
+def overlapped(updates: int, threads: int, overrides: list[str], values: bool = False) -> dict:
+    """The same run with ``collector.overlap=true`` (and ``collector.overlap_values=true``
+    with ``values``): end to end only."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -171,7 +175,8 @@ def overlapped(updates: int, threads: int, overrides: list[str]) -> dict:
         cfg = compose("config", overrides=[
             "recipe=fast", "logger=csv", f"threads={threads}", "checkpoint.every=0",
             "eval.every=0", "collector.max_minutes=null", "collector.max_episodes=null",
-            f"collector.max_updates={updates}", "collector.overlap=true", *overrides])  # fmt: skip
+            f"collector.max_updates={updates}", "collector.overlap=true",
+            f"collector.overlap_values={str(values).lower()}", *overrides])  # fmt: skip
     import tempfile
 
     trainer = Trainer(OmegaConf.to_container(cfg, resolve=True),
@@ -181,7 +186,7 @@ def overlapped(updates: int, threads: int, overrides: list[str]) -> dict:
     wall = time.perf_counter() - start
     col = trainer.collector
     return {"threads": threads, "frames": trainer.frames, "wall": wall, "waited": col.wait_s,
-            "collecting": col.collect_s}  # fmt: skip
+            "collecting": col.collect_s, "values": values}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -190,13 +195,19 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     p.add_argument("--eval-every", type=int, default=50, help="the recipe's evaluation period")
     p.add_argument("--overlap", action="store_true", help="also time collector.overlap=true")
+    p.add_argument(
+        "--overlap-values",
+        action="store_true",
+        help="also time collector.overlap=true collector.overlap_values=true",
+    )
     p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--child-overlap", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--child-values", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*")
     args = p.parse_args(argv)
     if args.child is not None:  # one thread count, in its own process
         if args.child_overlap:
-            result = overlapped(args.updates, args.child, args.overrides)
+            result = overlapped(args.updates, args.child, args.overrides, args.child_values)
         else:
             result = profile(args.updates, args.child, args.overrides, args.eval_every)
         print("RESULT " + json.dumps(result))
@@ -217,6 +228,8 @@ def main(argv: list[str] | None = None) -> dict:
         results.append(child(n))
         if args.overlap:  # the same sitting, right after the synchronous run
             overlaps.append(child(n, "--child-overlap"))
+        if args.overlap_values:
+            overlaps.append(child(n, "--child-overlap", "--child-values"))
     head = "| part | " + " | ".join(f"{r['threads']} thread(s): µs/step (share)" for r in results)
     print(head + " |")
     print("|---|" + "---|" * len(results))
@@ -233,9 +246,11 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{r['threads']} thread(s): {r['frames']:,} env steps in {r['wall']:.1f} s, "
               f"{r['frames'] / r['wall']:,.0f} env steps/s end to end (evaluation: "
               f"{r['evaluation']:.1f} s each, every {r['eval_every']} updates)")  # fmt: skip
-    for r, o in zip(results, overlaps):
+    for o in overlaps:
+        r = next(x for x in results if x["threads"] == o["threads"])
         rate, sync = o["frames"] / o["wall"], r["frames"] / r["wall"]
-        print(f"{o['threads']} thread(s), collector.overlap=true: {rate:,.0f} env steps/s end "
+        mode = "collector.overlap=true" + (" overlap_values=true" if o["values"] else "")
+        print(f"{o['threads']} thread(s), {mode}: {rate:,.0f} env steps/s end "
               f"to end ({rate / sync:.2f}x the synchronous run; the learner waited "
               f"{o['waited']:.1f} s of {o['wall']:.1f} s for the collector, which collected "
               f"for {o['collecting']:.1f} s)")  # fmt: skip

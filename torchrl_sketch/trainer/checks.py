@@ -51,6 +51,11 @@ def check_modes(cfg) -> None:
             f"collector.overlap=true with collector.mode={cfg.collector.mode}: only the slice "
             "collector (collector.mode=steps) collects beside the learner"
         )
+    if cfg.collector.overlap_values and not cfg.collector.overlap:
+        raise ConfigError(
+            "collector.overlap_values=true without collector.overlap=true: the values are "
+            "estimated in the collecting thread, which only the overlap has"
+        )
     if (cfg.collector.mode == "episodes") != (cfg.loss.estimator == "mc"):
         raise ConfigError(
             f"collector.mode={cfg.collector.mode} with loss.estimator={cfg.loss.estimator}: the "

@@ -283,6 +283,9 @@ class CollectorConfig:
     # distributed: the slices on Ray workers (pip install 'torchrl-sketch[distributed]')
     mode: str = "steps"
     overlap: bool = False  # steps: collect the next batch in a thread while this one trains
+    # overlap: that thread also estimates the batch's values and advantages (with a copy of the
+    # critic as of its actions' parameters, one update before the learner's)
+    overlap_values: bool = False
     # episodes: reset a row whose episode ended during a round (its later episodes are not
     # recorded) | false: leave it stepping unreset, or standing where the env honours partial
     # steps (faster; the same recorded episodes in distribution, other random draws)

@@ -131,8 +131,26 @@ class Trainer(TrainingCalls):
         self.unread_entries = unread_entries(self.env, agent)  # left out of every batch
         self.collector = make_collector(self.env, self.actor, self.frames_per_batch, cfg,
                                         exclude=self.unread_entries)  # fmt: skip
+        if cfg.collector.overlap_values:
+            self._values_in_collector()
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
+
+    def _values_in_collector(self) -> None:
+        """``collector.overlap_values``: the collecting thread estimates each batch's values."""
+        est = getattr(self.loss, "given_values_estimator", None)
+        if est is None or self.critic is None or not isinstance(self.collector, OverlapCollector):
+            raise ValueError(
+                f"collector.overlap_values=true needs the slice collector's overlap and a loss "
+                f"whose estimator takes the critic's values (GAE with a critic); agent "
+                f"{self.cfg.agent.name!r} brings {type(self.loss).__name__}"
+            )
+        key, keys = self.loss.tensor_keys.value, self.loss.tensor_keys
+        self.collector.estimate_values(
+            self.critic,
+            lambda critic, batch: estimate_with_shared_values(est, critic, batch, key),
+            [key, ("next", key), keys.advantage, keys.value_target],
+        )
 
     def _start_from(self, c) -> None:
         if c.resume and c.init:
@@ -182,7 +200,9 @@ class Trainer(TrainingCalls):
             return {**self.learner.update(self, batch), "lr": lr}
         epochs, minibatches = self.cfg.loss.epochs, self.cfg.loss.minibatches
         with torch.no_grad():  # advantages over (envs, time), once per batch
-            if not self._estimate_with_shared_values(batch):
+            if getattr(self.collector, "estimates_values", False):
+                pass  # the collecting thread wrote them (collector.overlap_values)
+            elif not self._estimate_with_shared_values(batch):
                 self.loss.value_estimator(batch)
         keys = self.loss.tensor_keys
         needed = [*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.force_stop,

@@ -10,6 +10,12 @@ trained on. The losses read the behaviour policy's log-probabilities from the ba
 clipped ratio and the advantages stay correct; the policy is one update staler than without
 overlap, which the learning result has to show is harmless.
 
+With :meth:`estimate_values` (``collector.overlap_values=true``) the thread also runs the value
+estimation of its batch (the critic's values and the advantages, with a copy of the critic
+refreshed with the actor's): the values then come from the same parameters as the actions, one
+update before the learner's, as in the usual PPO implementations that store the critic's
+values during the rollout; the learner no longer computes them.
+
 Runs are reproducible: the copy draws its actions from its own generator, the learner's
 minibatch order from torch's global one, and the worlds from theirs; every batch starts from a
 fixed point of the learner's sequence. A checkpoint waits for the batch in flight and stores it,
@@ -20,7 +26,8 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from copy import deepcopy
 from typing import Any
 
 import torch
@@ -83,6 +90,9 @@ class OverlapCollector:
         collector.exploration_type = None  # the copy samples whatever the mode
         self._source = [*actor.parameters(), *actor.buffers()]
         self._target = [*self.copy.parameters(), *self.copy.buffers()]
+        self.critic_copy: torch.nn.Module | None = None
+        self._estimate: Callable[[torch.nn.Module, TensorDictBase], Any] | None = None
+        self._estimated_keys: list = []
         self._thread: threading.Thread | None = None
         self._ready: TensorDictBase | None = None  # a batch collected and not yet handed out
         self._error: BaseException | None = None
@@ -94,6 +104,27 @@ class OverlapCollector:
     def env(self):
         return self.collector.env
 
+    @property
+    def estimates_values(self) -> bool:
+        """Whether each batch comes with its values and advantages (:meth:`estimate_values`)."""
+        return self._estimate is not None
+
+    def estimate_values(
+        self,
+        critic: torch.nn.Module,
+        estimate: Callable[[torch.nn.Module, TensorDictBase], Any],
+        keys: list,
+    ) -> None:
+        """Runs ``estimate(critic_copy, batch)`` on each batch in the collecting thread, under
+        ``no_grad``, with a copy of ``critic`` refreshed with the actor's copy; ``keys`` are the
+        entries it writes (kept with a checkpoint's batch collected ahead)."""
+        if self._thread is not None or self._ready is not None:
+            raise RuntimeError("estimate_values must be set before a batch is collected ahead")
+        self.critic_copy = deepcopy(critic).requires_grad_(False)
+        self._source += [*critic.parameters(), *critic.buffers()]
+        self._target += [*self.critic_copy.parameters(), *self.critic_copy.buffers()]
+        self._estimate, self._estimated_keys = estimate, list(keys)
+
     # ------------------------------------------------------------------ the thread
     def _refresh(self) -> None:
         with torch.no_grad():
@@ -103,7 +134,11 @@ class OverlapCollector:
     def _collect(self) -> None:
         start = time.perf_counter()
         try:
-            self._ready = self.collector.next_batch()
+            batch = self.collector.next_batch()
+            if self._estimate is not None:
+                with torch.no_grad():  # grad mode is per thread
+                    self._estimate(self.critic_copy, batch)
+            self._ready = batch
         except BaseException as err:  # handed to the caller at the next wait
             self._error = err
         self.collect_s += time.perf_counter() - start
@@ -156,8 +191,9 @@ class OverlapCollector:
         it): what a resume needs to train on the same batches."""
         self.wait()
         ready = None
-        if self._ready is not None:  # the collector's own entries (not the estimator's)
-            batch = self._ready.select(*self.collector.stored_keys())
+        if self._ready is not None:  # the collector's own entries (and the thread's values)
+            keys = [*self.collector.stored_keys(), *self._estimated_keys]
+            batch = self._ready.select(*keys, strict=False)
             ready = {"data": batch.to_dict(), "batch_size": list(batch.batch_size)}
         return {"generator": self.copy.generator.get_state(), "ready": ready}
 
@@ -169,7 +205,16 @@ class OverlapCollector:
         self._ready = None
         if ready is not None:
             batch = TensorDict.from_dict(ready["data"], batch_size=ready["batch_size"])
-            self._ready = self.collector.put_batch(batch)
+            keys = batch.keys(True)
+            # the collector's own entries only: a fresh buffer takes its keys from this batch
+            self._ready = self.collector.put_batch(batch.exclude(*self._estimated_keys))
+            if all(key in keys for key in self._estimated_keys):
+                for key in self._estimated_keys:  # put_batch copies the collector's own only
+                    self._ready.set(key, batch.get(key))
+            elif self._estimate is not None:  # saved without the thread's values: now's critic
+                self._refresh()
+                with torch.no_grad():
+                    self._estimate(self.critic_copy, self._ready)
 
     def shutdown(self) -> None:
         """Waits for the thread (nothing else to release)."""
