@@ -51,14 +51,18 @@ if HAVE_NUMBA:
     def _observe_rows(
         lo, hi, obs, spare, has_spare, rows, grid, pos, dirs, inv, coarse_block, ring_feat,
         window, n_interior, n_kinds, inv_at, has_index, index, value, index_spare, value_spare,
+        has_dense, obs_dim,
     ):  # fmt: skip
         K = n_kinds
         coarse_at = 25 * K
         # _row_index's scratch: per coarse block, its kinds as bits in words of 32
         kinds = np.zeros((25, (K + 31) // 32), dtype=np.int64)
+        # without the dense output (has_dense false) each row is built here, in L1, for its
+        # non-zeros alone: 8 KB less to write per row (the row and its spare)
+        scratch = np.zeros(obs_dim, dtype=obs.dtype)
         for i in range(lo, hi):
             r = rows[i]
-            o = obs[i]
+            o = obs[i] if has_dense else scratch
             o[:] = 0
             a = pos[r]
             # branch-free: an empty cell (kind K) writes the first inventory feature instead,
@@ -75,7 +79,7 @@ if HAVE_NUMBA:
             o[inv_at + K + dirs[r]] = 1
             for k in range(K):
                 o[inv_at + k] = inv[r, k]
-            if has_spare:  # the row is still in L1: a second copy costs its write only
+            if has_spare and has_dense:  # the row is still in L1: a copy costs its write only
                 spare[i, :] = o
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
                 m = _row_index(
@@ -183,12 +187,14 @@ if HAVE_NUMBA:
 
 def observe(env, rows: torch.Tensor | None, spare: bool = False):
     """The observation of ``env`` (a CPU ``CraftEnv``) for all rows or the rows ``rows``
-    (``"observation"``, and with ``env.emit_index`` its non-zeros); with ``spare``, also a
-    second tensor per key with the same values, written in the same pass."""
+    (``"observation"`` unless ``env.dense`` is off, and with ``env.emit_index`` its
+    non-zeros); with ``spare``, also a second tensor per key with the same values, written in
+    the same pass."""
     if rows is None:
         rows = env._all_rows
     n = rows.numel()
-    out = {"observation": torch.empty(n, env.obs_dim, dtype=env.obs_dtype)}
+    dense = torch.empty(n if env.dense else 0, env.obs_dim, dtype=env.obs_dtype)
+    out = {"observation": dense} if env.dense else {}
     if env.emit_index:
         out["observation_index"] = torch.empty(n, env.index_width, dtype=env.index_dtype)
         out["observation_value"] = torch.empty(n, env.index_width, dtype=torch.float32)
@@ -207,12 +213,13 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
             if env.emit_index
             else no_index
         )
+        dense_copy = copy["observation"] if env.dense else dense
         _run(
-            _observe_rows, n, out["observation"].numpy(), copy["observation"].numpy(), spare,
+            _observe_rows, n, dense.numpy(), dense_copy.numpy(), spare,
             rows.numpy(), env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
             env._coarse_block.numpy(), env._ring_feat.numpy(), env._window.numpy(),
             env.n_interior, env.n_kinds, env._inv_at, env.emit_index, index, value, index_copy,
-            value_copy,
+            value_copy, env.dense, env.obs_dim,
         )  # fmt: skip
     return (out, copy) if spare else out
 

@@ -24,6 +24,8 @@ first layer reads them instead of searching the dense row: ``"observation_index"
 non-zeros of ``"observation"`` in ascending order, then 0 up to ``W``) and ``"observation_value"`` (float32 ``(B, W)``, their values, 0 for padding).
 ``W = env.index_width`` bounds the non-zeros of a row: 25 local cells, one coarse feature per
 interior cell, the border ring's coarse features, the K inventory counts and the facing.
+With ``dense=False`` as well, the world emits those two alone (no ``"observation"``): the
+trainer's builders choose it where the agent's first layers and critic all read the non-zeros.
 """
 
 from __future__ import annotations
@@ -70,6 +72,9 @@ class CraftEnv(GridViews, TaskWorld):
             an error saying why they cannot run). Both give the same results bit for bit.
         emit_index: also emit ``"observation_index"`` / ``"observation_value"``, the non-zero
             entries of each row (see the module docstring).
+        dense: emit the dense ``"observation"`` (default). ``False`` (with ``emit_index``)
+            emits its non-zeros alone, for agents that read nothing else: the same index and
+            values, without writing 1024 features (and their spare copy) per row.
 
     Reset input (optional): ``"_reset"`` (partial reset, only those rows change), ``"task"``
     (long ``(n,)``, the task of each resetting row), ``("layout", "grid")`` (long ``(n, 10, 10)``,
@@ -99,6 +104,7 @@ class CraftEnv(GridViews, TaskWorld):
         obs_dtype: torch.dtype = torch.float32,
         backend: str = "auto",
         emit_index: bool = False,
+        dense: bool = True,
     ) -> None:
         if obs_dtype not in (
             torch.float32,
@@ -126,7 +132,8 @@ class CraftEnv(GridViews, TaskWorld):
         self.backend = backend
         # a full-batch spare of the observation pays where resets come every step or so
         self.spares_useful = backend == "numba"
-        self.emit_index = bool(emit_index)
+        self.emit_index, self.dense = bool(emit_index), bool(dense)
+        self._check_features()
         # non-zeros of a row: local cells, interior cells, the ring, inventory counts, facing
         self.index_width = 25 + self.n_interior + self._ring_feat.shape[1] + K + 1
         # the smallest integer type that holds every column: a quarter of long's bytes to
@@ -159,12 +166,29 @@ class CraftEnv(GridViews, TaskWorld):
         """Turns the emission of ``observation_index``/``observation_value`` on or off (the
         ``emit_index`` argument, for a world already built); the specs follow."""
         self.emit_index = bool(on)
+        self._check_features()
         self._make_specs()
+
+    def set_dense(self, on: bool = True) -> None:
+        """Turns the dense ``"observation"`` on or off (the ``dense`` argument, for a world
+        already built; off needs ``emit_index``); the specs follow."""
+        self.dense = bool(on)
+        self._check_features()
+        self._make_specs()
+
+    def _check_features(self) -> None:
+        if not (self.dense or self.emit_index):
+            raise ValueError(
+                "CraftEnv(dense=False) needs emit_index=True: without the dense observation "
+                "and its non-zeros the world would emit no features"
+            )
 
     # ------------------------------------------------------------------ the world contract
     def world_observation_specs(self) -> dict[str, TensorSpec]:
         B, dev = self.batch_size, self.device
-        specs = {"observation": Unbounded((*B, self.obs_dim), dtype=self.obs_dtype, device=dev)}
+        specs = {}
+        if self.dense:
+            specs["observation"] = Unbounded((*B, self.obs_dim), dtype=self.obs_dtype, device=dev)
         if self.emit_index:
             W = self.index_width
             specs["observation_index"] = Bounded(
@@ -200,7 +224,7 @@ class CraftEnv(GridViews, TaskWorld):
         obs[:, self._inv_at : self._inv_at + K] = inv[:, :K]
         if not self.emit_index:
             return {"observation": obs}
-        return {"observation": obs, **self._nonzeros(obs)}
+        return {"observation": obs, **self._nonzeros(obs)} if self.dense else self._nonzeros(obs)
 
     def _nonzeros(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
         """The non-zero entries of each row of ``obs``, in ascending column order, padded."""

@@ -153,3 +153,28 @@ def test_emit_index_is_off_by_default():
     env = CraftEnv(batch_size=[2], seed=0)
     assert set(env.reset().keys()) == {"observation", "task", "done", "terminated", "truncated"}
     assert "observation_index" not in env.observation_spec.keys()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_dense_false_emits_the_same_non_zeros_alone(backend: str):
+    full = CraftEnv(batch_size=[64], seed=1, emit_index=True, backend=backend)
+    alone = CraftEnv(batch_size=[64], seed=1, emit_index=True, dense=False, backend=backend)
+    assert "observation" not in alone.observation_spec.keys()
+    check_env_specs(CraftEnv(batch_size=[8], seed=0, emit_index=True, dense=False,
+                             backend=backend))  # fmt: skip
+    a, b = full.reset(), alone.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(150):  # resets included: episodes of random actions end at the time limit
+        act = torch.randint(0, 5, (64,), generator=g)
+        out_a, a = full.step_and_maybe_reset(a.set("action", act))
+        out_b, b = alone.step_and_maybe_reset(b.set("action", act))
+        assert "observation" not in out_b["next"].keys() and "observation" not in b.keys()
+        for key in KEYS[1:]:
+            assert torch.equal(out_a["next", key], out_b["next", key])
+            assert torch.equal(a[key], b[key])
+    alone.set_dense(True)  # back on: the specs follow
+    assert "observation" in alone.observation_spec.keys()
+    with pytest.raises(ValueError, match=r"dense=False\) needs emit_index=True"):
+        CraftEnv(batch_size=[2], dense=False)
+    with pytest.raises(ValueError, match=r"dense=False\) needs emit_index=True"):
+        CraftEnv(batch_size=[2], emit_index=True, dense=False).set_emit_index(False)

@@ -6,8 +6,10 @@ from torchrl.collectors import Collector
 from torchrl_sketch.envs import CraftEnv
 
 from torchrl_sketch import SketchEnv
+from torchrl_sketch.agents import build_agent
 from torchrl_sketch.modules import SketchPolicy, make_actor
 from torchrl_sketch.trainer import Trainer
+from torchrl_sketch.trainer.builders import unread_entries
 from torchrl_sketch.trainer.steps import StepCollector
 
 
@@ -49,14 +51,20 @@ def test_the_buffer_is_reused_and_bad_sizes_are_refused():
         StepCollector(env, actor, frames_per_batch=10)
 
 
-def test_trainer_drops_the_dense_observation_only_where_nothing_reads_it():
+def test_the_dense_observation_is_left_out_where_nothing_reads_it():
     sparse = Trainer({"env": {"n_envs": 4}, "collector": {"frames_per_batch": 8, "max_updates": 1},
                       "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
-    assert sparse.collector.exclude == ["observation"]
+    world = sparse.env.world  # the sparse layers and the sparse critic read the non-zeros alone
+    assert world.emit_index and not world.dense
+    assert "observation" not in sparse.env.observation_spec.keys()
+    assert sparse.collector.exclude == []
     dense = Trainer({"env": {"n_envs": 4}, "agent": {"first_layer": "dense"},
                      "collector": {"frames_per_batch": 8, "max_updates": 1},
                      "eval": {"every": 0}, "logger": {"backend": "none"}})  # fmt: skip
-    assert dense.collector.exclude == []
+    assert dense.env.world.dense and dense.collector.exclude == []
+    # a world that emits it anyway (built by hand): the batches leave it out
+    env = SketchEnv(CraftEnv(batch_size=[4], seed=0, emit_index=True))
+    assert unread_entries(env, build_agent(sparse.cfg, env)) == ("observation",)
     assert sparse.train()["updates"] == dense.train()["updates"] == 1
 
 

@@ -87,6 +87,19 @@ def _reads_nothing(cfg, obs_dim: int) -> bool:
     return False
 
 
+def _reads_everything(cfg, obs_dim: int) -> bool:
+    return True
+
+
+def feature_dim(env) -> int:
+    """Features per observation of ``env``: the dense ``"observation"``'s width, or where the
+    world emits only its non-zeros, the number of columns their index addresses."""
+    spec = env.observation_spec
+    if "observation" in spec.keys():
+        return int(spec["observation"].shape[-1])
+    return int(spec["observation_index"].space.high.max()) + 1
+
+
 @dataclass(frozen=True)
 class AgentEntry:
     """A registered agent: its builder, whether it reads the world's non-zero feature index
@@ -98,6 +111,7 @@ class AgentEntry:
     sketches: Callable[..., SketchTable] = paper_sketches
     worlds: tuple[str, ...] | None = None
     carry: dict[str, int] | None = None
+    reads_dense: Callable[..., bool] = _reads_everything
 
 
 AGENTS: dict[str, AgentEntry] = {}
@@ -109,6 +123,7 @@ def register_agent(
     sketches: Callable[..., SketchTable] = paper_sketches,
     worlds: tuple[str, ...] | None = None,
     carry: dict[str, int] | None = None,
+    reads_dense: Callable[..., bool] = _reads_everything,
 ) -> Callable[[AgentBuilder], AgentBuilder]:
     """Decorator: ``builder(cfg, env) -> Agent`` becomes the agent called ``name``.
 
@@ -122,12 +137,15 @@ def register_agent(
         worlds: the worlds (``env.name``) the agent is defined for; None: every world.
         carry: state the agent's actor keeps from step to step, which the sketch layer then
             carries (name -> start value; see :class:`~torchrl_sketch.sketch.SketchEnv`).
+        reads_dense: ``(cfg, obs_dim) -> bool``: whether the agent reads the dense
+            ``"observation"`` (default: yes); where it reads the non-zeros and nothing else,
+            a world that can leaves the dense features out.
     """
 
     def add(builder: AgentBuilder) -> AgentBuilder:
         if name in AGENTS:
             raise ValueError(f"agent {name!r} is registered twice")
-        AGENTS[name] = AgentEntry(builder, reads_index, sketches, worlds, carry)
+        AGENTS[name] = AgentEntry(builder, reads_index, sketches, worlds, carry, reads_dense)
         return builder
 
     return add
@@ -177,6 +195,11 @@ def carried_state(cfg) -> dict[str, int]:
 def reads_index(cfg, obs_dim: int) -> bool:
     """Whether the agent ``cfg.agent.name`` reads the world's non-zero feature index."""
     return _entry(cfg).reads_index(cfg, obs_dim)
+
+
+def reads_dense(cfg, obs_dim: int) -> bool:
+    """Whether the agent ``cfg.agent.name`` reads the world's dense ``"observation"``."""
+    return _entry(cfg).reads_dense(cfg, obs_dim)
 
 
 def build_agent(cfg, env) -> Agent:

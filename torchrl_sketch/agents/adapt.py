@@ -10,7 +10,7 @@ loss are the modular agent's actor-critic (:class:`~torchrl_sketch.objectives.ad
 
 from __future__ import annotations
 
-from torchrl_sketch.agents import Agent, SketchTable, read_source, register_agent
+from torchrl_sketch.agents import Agent, SketchTable, feature_dim, read_source, register_agent
 from torchrl_sketch.agents.modular import discrete_critic, first_layer_for, reads_index
 from torchrl_sketch.modules.adapt import AdaptationActor, HighLevelPolicy
 from torchrl_sketch.modules.policy import SketchPolicy
@@ -56,7 +56,7 @@ def _source_policy(cfg, env, obs_dim: int, layer: str) -> SketchPolicy:
 def build_adapt(cfg, env) -> Agent:
     """The adaptation learner for ``env``'s tasks over ``agent.source``'s subpolicies."""
     a, c = cfg.agent, cfg.loss
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     layer = first_layer_for(a.first_layer, obs_dim)
     low = _source_policy(cfg, env, obs_dim, layer)
     if not a.train_subpolicies:

@@ -10,7 +10,7 @@ their real sketches).
 from __future__ import annotations
 
 from torchrl_sketch.agents import SketchTable, register_agent
-from torchrl_sketch.agents.modular import build_modular, reads_index
+from torchrl_sketch.agents.modular import build_modular, reads_dense, reads_index
 
 __all__ = ["independent_sketches", "build_independent"]
 
@@ -20,7 +20,9 @@ def independent_sketches(cfg, sketches: dict[str, list[str]]) -> SketchTable:
     return SketchTable({t: [t] for t in sketches}, list(sketches), cfg.env.max_steps)
 
 
-@register_agent("independent", reads_index=reads_index, sketches=independent_sketches)
+@register_agent(
+    "independent", reads_index=reads_index, sketches=independent_sketches, reads_dense=reads_dense
+)
 def build_independent(cfg, env):
     """A policy per task: the modular agent's modules over the per-task sketch table."""
     return build_modular(cfg, env)

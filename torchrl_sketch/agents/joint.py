@@ -9,7 +9,7 @@ shows, but switches no network. Critic, loss and curriculum are the modular agen
 
 from __future__ import annotations
 
-from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents import Agent, feature_dim, register_agent
 from torchrl_sketch.agents.modular import (
     _loss,
     continuous_agent,
@@ -29,7 +29,7 @@ __all__ = ["build_joint"]
 def build_joint(cfg, env) -> Agent:
     """The Joint agent for ``env`` from ``cfg.agent`` (the modular agent's options) and ``cfg.loss``."""
     a = cfg.agent
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     n_symbols, max_len = len(env.symbols), int(env.max_sketch_len)
     require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag

@@ -12,7 +12,7 @@ from typing import Any
 
 from tensordict.nn import TensorDictModule
 
-from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents import Agent, feature_dim, register_agent
 from torchrl_sketch.modules.critic import make_critic, make_mlp_critic
 from torchrl_sketch.modules.gaussian import ContinuousSketchActor, ContinuousSketchPolicy
 from torchrl_sketch.modules.norm import RunningNorm
@@ -24,6 +24,7 @@ __all__ = [
     "critic_steps",
     "discrete_critic",
     "first_layer_for",
+    "reads_dense",
     "reads_index",
     "require_index",
     "sparse_critic_for",
@@ -58,6 +59,16 @@ def reads_index(cfg, obs_dim: int) -> bool:
     if a.critic_hidden:
         return layer == "sparse"
     return layer == "sparse" or sparse_critic_for(a.sparse_critic, layer)
+
+
+def reads_dense(cfg, obs_dim: int) -> bool:
+    """Whether the subpolicies or the critic read the dense features (not both sparse)."""
+    a = cfg.agent
+    layer = first_layer_for(a.first_layer, obs_dim)
+    critic_sparse = (
+        layer == "sparse" if a.critic_hidden else sparse_critic_for(a.sparse_critic, layer)
+    )
+    return layer != "sparse" or not critic_sparse
 
 
 def require_index(cfg, env, needed: bool) -> None:
@@ -105,7 +116,7 @@ def continuous_agent(cfg, env, policy_class, *leading) -> Agent:
     :class:`~torchrl_sketch.modules.gaussian.ContinuousSketchActor` within the action
     bounds, the critic over the same statistics, and the continuous sketch loss."""
     a = cfg.agent
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     spec = env.full_action_spec["action"]
     low, high = float(spec.space.low.min()), float(spec.space.high.max())
     hidden = [a.hidden] if isinstance(a.hidden, int) else list(a.hidden)
@@ -119,11 +130,11 @@ def continuous_agent(cfg, env, policy_class, *leading) -> Agent:
     return Agent(policy, actor, critic, _loss(ContinuousSketchLoss, actor, critic, cfg))
 
 
-@register_agent("modular", reads_index=reads_index)
+@register_agent("modular", reads_index=reads_index, reads_dense=reads_dense)
 def build_modular(cfg, env) -> Agent:
     """The modular agent for ``env`` from ``cfg.agent`` and ``cfg.loss``."""
     a = cfg.agent
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     require_index(cfg, env, reads_index(cfg, obs_dim))
     if "stop" in env.full_action_spec.keys():  # continuous torques and a STOP flag
         return continuous_agent(cfg, env, ContinuousSketchPolicy, env.symbols)

@@ -16,7 +16,7 @@ policy over options, for this run's tasks) learn.
 
 from __future__ import annotations
 
-from torchrl_sketch.agents import Agent, read_source, register_agent
+from torchrl_sketch.agents import Agent, feature_dim, read_source, register_agent
 from torchrl_sketch.agents.independent import independent_sketches
 from torchrl_sketch.agents.modular import first_layer_for, require_index
 from torchrl_sketch.modules.norm import RunningNorm
@@ -69,7 +69,7 @@ def build_option_critic(cfg, env) -> Agent:
             "episodes never reach the sketch's end; expected env.reward_on='goal' (the task's "
             "reward at the goal)"
         )
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     source = _source_state(cfg)
     k, n_tasks = n_options(cfg, env, source), len(env.task_names)
     if "stop" in env.full_action_spec.keys():  # continuous torques

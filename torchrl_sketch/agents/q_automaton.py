@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from tensordict.nn import TensorDictSequential
 
-from torchrl_sketch.agents import Agent, register_agent
+from torchrl_sketch.agents import Agent, feature_dim, register_agent
 from torchrl_sketch.agents.modular import first_layer_for, require_index
 from torchrl_sketch.modules.qnet import make_egreedy, make_q_network
 from torchrl_sketch.objectives.q_automaton import QAutomatonLoss
@@ -31,7 +31,7 @@ def build_q_automaton(cfg, env) -> Agent:
     from torchrl_sketch.trainer.replay import ReplayLearner  # the trainer imports the agents
 
     a = cfg.agent
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = feature_dim(env)
     layer = first_layer_for(a.first_layer, obs_dim)
     require_index(cfg, env, layer == "sparse")
     q = make_q_network(len(env.symbols), int(env.max_sketch_len), obs_dim, env.n_actions,

@@ -14,7 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 
-from torchrl_sketch.agents import carried_state, reads_index, sketch_table
+from torchrl_sketch.agents import carried_state, reads_dense, reads_index, sketch_table
 from torchrl_sketch.curriculum import CurriculumSampler
 from torchrl_sketch.envs import CliffEnv, CliffReward, CraftEnv, MazeEnv, TaskWorld
 from torchrl_sketch.optim import TFRMSprop
@@ -79,7 +79,8 @@ def make_world(
     """The world ``cfg.env.name`` with ``batch`` rows and seed ``seed``.
 
     ``emit_index``: whether the world also emits its non-zero features (a world that can:
-    the crafting world); ``None``: exactly when the agent ``cfg.agent`` reads them.
+    the crafting world); ``None``: exactly when the agent ``cfg.agent`` reads them, and then
+    without the dense ``"observation"`` where the agent reads nothing else.
     ``evaluation``: the world for measuring completion, whose episodes start as the paper's
     (the cliff's spread start states, ``env.start_*``, are for training only).
     """
@@ -88,11 +89,14 @@ def make_world(
     world = ENVS[e.name](batch_size=[batch], rules=e.rules, seed=seed, device=cfg.device,
                          obs_dtype=getattr(torch, e.obs_dtype),
                          **_world_options(e, evaluation))  # fmt: skip
-    if emit_index is None:
-        obs_dim = world.observation_spec["observation"].shape[-1]
+    obs_dim = world.observation_spec["observation"].shape[-1]
+    auto = emit_index is None
+    if auto:
         emit_index = hasattr(world, "set_emit_index") and reads_index(cfg, obs_dim)
     if emit_index:
         world.set_emit_index(True)
+    if auto and emit_index and hasattr(world, "set_dense") and not reads_dense(cfg, obs_dim):
+        world.set_dense(False)  # the agent reads the non-zeros alone
     return world
 
 
