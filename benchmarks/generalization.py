@@ -175,7 +175,10 @@ def after_training(agent: str, seed: int, trainer: Trainer, minutes: float, budg
     common = _common(agent, seed, args)
     run_dir = out / f"{agent}_seed{seed}"
     row: dict = {"agent": agent, "seed": seed, "holdout": None}
-    row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes, "minutes": minutes}
+    # the run's training minutes over all its calls (a resumed run's included), and this call's
+    row["train"] = {"frames": trainer.frames, "episodes": trainer.episodes,
+                    "minutes": trainer.elapsed / 60, "calls": trainer.calls,
+                    "call_minutes": minutes}  # fmt: skip
     row["holdout"] = list(trainer.holdout)
     # the authors' measure beside ours: the training episodes' success over the last window
     authors = trainer.training_success()
