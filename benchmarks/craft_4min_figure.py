@@ -44,10 +44,13 @@ def load(folder: Path) -> dict[str, list[dict]]:
             )
         groups.setdefault(re.sub(r"_seed\d+$", "", f.stem), []).append(r)
     labelled = {}
-    for runs in groups.values():
+    for name, runs in groups.items():
         settings = re.sub(r"--seed \d+ ?", "", runs[0]["command"].split("--target 0.90")[-1])
         commits = "/".join(dict.fromkeys(r.get("commit", "?") for r in runs))
-        labelled[f"{settings.strip() or 'the recipe as it is'} ({commits})"] = runs
+        label = f"{settings.strip() or 'the recipe as it is'} ({commits})"
+        if label in labelled:  # the same code and settings measured again: name the sitting
+            label = f"{label[:-1]}, {name.rsplit('_', 1)[-1]})"
+        labelled[label] = runs
     return labelled
 
 
@@ -60,6 +63,7 @@ def plot(groups: dict[str, list[dict]], out: Path) -> list[Path]:
         for j, r in enumerate(runs):
             h = [e for e in r["history"] if "minutes" in e]  # the last: the final evaluation
             ax.plot([e["minutes"] for e in h], [e["completion"] for e in h], color=colors[i % 10],
+                    ls=("-", "--", "-.")[i // 10 % 3],  # past ten groups the colours repeat
                     lw=1.2, alpha=0.85, label=f"{label} (final {finals})" if j == 0 else None)  # fmt: skip
             ax.plot([r["minutes"]], [r["mean"]], "o", color=colors[i % 10], ms=5)
     ax.axhline(BAR, ls="--", lw=1, color="black", label=f"the bar: {BAR} within {MINUTES:g} min")

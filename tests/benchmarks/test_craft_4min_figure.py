@@ -28,9 +28,12 @@ def test_runs_are_grouped_by_settings_and_drawn(tmp_path, capsys):
     res.mkdir()
     result(res / "modular_fast_seed0.json", 0, 0.88, " threads=1", commit="aaa")
     result(res / "modular_fast_seed1.json", 1, 0.90, " threads=1", commit="bbb")
-    result(res / "plain_seed0.json", 0, 0.85)
+    result(res / "plain_2026-12-25_seed0.json", 0, 0.85)
+    # the same code and settings measured again: named by its file's last part, not dropped
+    result(res / "plain_2026-12-25b_seed0.json", 0, 0.84)
     groups = main(["--results", str(res), "--out", str(tmp_path / "fig" / "craft_4min")])
-    assert list(groups) == ["threads=1 (aaa/bbb)", "the recipe as it is (abc1234)"]
+    assert list(groups) == ["threads=1 (aaa/bbb)", "the recipe as it is (abc1234)",
+                            "the recipe as it is (abc1234, 2026-12-25b)"]  # fmt: skip
     out = capsys.readouterr().out
     assert (
         "threads=1 (aaa/bbb): final 0.880, 0.900 (mean 0.890), 100,000-100,001 env steps/s" in out
