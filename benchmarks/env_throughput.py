@@ -32,8 +32,11 @@ from torchrl_sketch import SketchEnv  # noqa: E402
 from torchrl_sketch.perf import tune_malloc  # noqa: E402
 
 
-def make_craft(batch: int, sketch: bool, obs_dtype=torch.float32, emit_index: bool = False):
-    world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype, emit_index=emit_index)
+def make_craft(
+    batch: int, sketch: bool, obs_dtype=torch.float32, emit_index: bool = False, dense: bool = True
+):
+    world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype, emit_index=emit_index,
+                     dense=dense)  # fmt: skip
     return SketchEnv(world) if sketch else world
 
 
@@ -135,9 +138,11 @@ def headline_line(name: str, headline: float, ref: float) -> str:
 
 def thread_table(seconds: float) -> None:
     """Batch 4096 through ``step_and_maybe_reset`` on 1 and on 2 threads: float32 and uint8
-    observations, and uint8 with the emitted non-zeros (what the sparse agents read)."""
+    observations, uint8 with the emitted non-zeros, and the non-zeros alone (``dense=False``:
+    what the trainer's sparse agents get)."""
     forms = {"float32": {"obs_dtype": torch.float32}, "uint8": {"obs_dtype": torch.uint8},
-             "uint8 + emit_index": {"obs_dtype": torch.uint8, "emit_index": True}}  # fmt: skip
+             "uint8 + emit_index": {"obs_dtype": torch.uint8, "emit_index": True},
+             "emit_index, dense=False": {"emit_index": True, "dense": False}}  # fmt: skip
     old = torch.get_num_threads()
     print("| batch 4096 | 1 thread | 2 threads | 2 / 1 |")
     print("|---|---|---|---|")

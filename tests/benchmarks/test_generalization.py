@@ -136,9 +136,12 @@ def test_population_trains_the_seeds_together_then_each_adapts(tmp_path, monkeyp
         again = main(argv)["modular"]
         assert [r["seed"] for r in again] == [0, 1] and again[0] == rows[0]
         for key in ("train", "multitask_authors_per_task", "multitask_per_task"):  # the same run
-            assert {k: v for k, v in again[1][key].items() if k != "minutes"} == {
-                k: v for k, v in rows[1][key].items() if k != "minutes"
-            }
+            assert {
+                k: v for k, v in again[1][key].items() if k not in ("calls", "call_minutes")
+            } == {
+                k: v for k, v in rows[1][key].items() if k not in ("calls", "call_minutes")
+            }  # its training minutes too: the run's own, over its calls
+        assert again[1]["train"]["calls"] == rows[1]["train"]["calls"] + 1
         monkeypatch.undo()
 
         def fast(name, *extra):
