@@ -57,34 +57,38 @@ if HAVE_NUMBA:
         coarse_at = 25 * K
         # _row_index's scratch: per coarse block, its kinds as bits in words of 32
         kinds = np.zeros((25, (K + 31) // 32), dtype=np.int64)
-        # without the dense output (has_dense false) each row is built here, in L1, for its
-        # non-zeros alone: 8 KB less to write per row (the row and its spare)
-        scratch = np.zeros(obs_dim, dtype=obs.dtype)
+        # without the dense output (has_dense false) the non-zeros come straight from the state
+        # (no 4 KB row to zero and fill, nor its spare); one cell converts an inventory count
+        # to the observation's dtype, as the dense row would hold it
+        cell = np.zeros(1, dtype=obs.dtype)
         for i in range(lo, hi):
             r = rows[i]
-            o = obs[i] if has_dense else scratch
-            o[:] = 0
             a = pos[r]
-            # branch-free: an empty cell (kind K) writes the first inventory feature instead,
-            # which the inventory overwrites below
-            for c in range(n_interior):  # coarse view: the 5x5 block of each interior cell
-                g = grid[r, c]
-                f = coarse_at + coarse_block[a, c] * K + g
-                o[f if g < K else inv_at] = 1
-            for w in range(window.shape[1]):  # local view: the 5x5 window around the agent
-                g = grid[r, window[a, w]]  # the always-empty dummy cell where off the grid
-                o[w * K + g if g < K else inv_at] = 1
-            for j in range(ring_feat.shape[1]):  # coarse view of the (fixed) border ring
-                o[ring_feat[a, j]] = 1
-            o[inv_at + K + dirs[r]] = 1
-            for k in range(K):
-                o[inv_at + k] = inv[r, k]
-            if has_spare and has_dense:  # the row is still in L1: a copy costs its write only
-                spare[i, :] = o
+            if has_dense:
+                o = obs[i]
+                o[:] = 0
+                # branch-free: an empty cell (kind K) writes the first inventory feature
+                # instead, which the inventory overwrites below
+                for c in range(n_interior):  # coarse view: the 5x5 block of each interior cell
+                    g = grid[r, c]
+                    f = coarse_at + coarse_block[a, c] * K + g
+                    o[f if g < K else inv_at] = 1
+                for w in range(window.shape[1]):  # local view: the 5x5 window around the agent
+                    g = grid[r, window[a, w]]  # the always-empty dummy cell where off the grid
+                    o[w * K + g if g < K else inv_at] = 1
+                for j in range(ring_feat.shape[1]):  # coarse view of the (fixed) border ring
+                    o[ring_feat[a, j]] = 1
+                o[inv_at + K + dirs[r]] = 1
+                for k in range(K):
+                    o[inv_at + k] = inv[r, k]
+                if has_spare:  # the row is still in L1: a second copy costs its write only
+                    spare[i, :] = o
+            else:
+                o = cell
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
                 m = _row_index(
-                    o, index[i], value[i], r, a, grid, dirs, coarse_block, ring_feat, window,
-                    n_interior, K, inv_at, kinds,
+                    o, index[i], value[i], r, a, grid, dirs, inv, coarse_block, ring_feat,
+                    window, n_interior, K, inv_at, kinds, has_dense,
                 )  # fmt: skip
                 index[i, m:] = 0
                 value[i, m:] = 0
@@ -98,11 +102,12 @@ if HAVE_NUMBA:
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _row_index(
-        o, index, value, r, a, grid, dirs, coarse_block, ring_feat, window, n_interior, K, inv_at,
-        kinds,
+        o, index, value, r, a, grid, dirs, inv, coarse_block, ring_feat, window, n_interior, K,
+        inv_at, kinds, has_dense,
     ):  # fmt: skip
-        """Writes the non-zero columns of the filled row ``o`` in ascending order (and their
-        values); returns how many. The column ranges come in order: local view, coarse view,
+        """Writes the non-zero columns of the filled row ``o`` (with ``has_dense``; else of the
+        row the state would fill, ``o`` one cell of its dtype) in ascending order, and their
+        values; returns how many. The column ranges come in order: local view, coarse view,
         inventory, facing. The local view's columns rise with the window slot; the coarse
         view's kinds are collected as bit masks per block (``kinds``, scratch: 32 kinds a
         word), then read out block by block, lowest kind first (the lowest set bit's index by
@@ -133,14 +138,25 @@ if HAVE_NUMBA:
                     index[m] = base + _DEBRUIJN[((low * 0x077CB531) & 0xFFFFFFFF) >> 27]
                     m += 1
                     bits ^= low
+        if not has_dense:  # no row to read them from: the views' and the ring's are ones
+            for j in range(m):
+                value[j] = 1
         for k in range(K):
-            if o[inv_at + k] != 0:
+            if has_dense:
+                x = o[inv_at + k]
+            else:  # the count as the row would hold it (o: one cell of the row's dtype)
+                o[0] = inv[r, k]
+                x = o[0]
+            if x != 0:
                 index[m] = inv_at + k
+                value[m] = x
                 m += 1
         index[m] = inv_at + K + dirs[r]
+        value[m] = 1
         m += 1
-        for j in range(m):
-            value[j] = o[index[j]]
+        if has_dense:
+            for j in range(m):
+                value[j] = o[index[j]]
         return m
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)

@@ -155,10 +155,12 @@ def test_emit_index_is_off_by_default():
     assert "observation_index" not in env.observation_spec.keys()
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.uint8])
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_dense_false_emits_the_same_non_zeros_alone(backend: str):
-    full = CraftEnv(batch_size=[64], seed=1, emit_index=True, backend=backend)
-    alone = CraftEnv(batch_size=[64], seed=1, emit_index=True, dense=False, backend=backend)
+def test_dense_false_emits_the_same_non_zeros_alone(backend: str, dtype):
+    kw = {"seed": 1, "emit_index": True, "backend": backend, "obs_dtype": dtype}
+    full = CraftEnv(batch_size=[64], **kw)
+    alone = CraftEnv(batch_size=[64], dense=False, **kw)
     assert "observation" not in alone.observation_spec.keys()
     check_env_specs(CraftEnv(batch_size=[8], seed=0, emit_index=True, dense=False,
                              backend=backend))  # fmt: skip
