@@ -63,12 +63,14 @@ def reads_index(cfg, obs_dim: int) -> bool:
 
 def reads_dense(cfg, obs_dim: int) -> bool:
     """Whether the subpolicies or the critic read the dense features (not both sparse)."""
-    a = cfg.agent
-    layer = first_layer_for(a.first_layer, obs_dim)
-    critic_sparse = (
-        layer == "sparse" if a.critic_hidden else sparse_critic_for(a.sparse_critic, layer)
-    )
-    return layer != "sparse" or not critic_sparse
+    layer = first_layer_for(cfg.agent.first_layer, obs_dim)
+    return layer != "sparse" or not critic_reads_index(cfg.agent, layer)
+
+
+def critic_reads_index(a, layer: str) -> bool:
+    """Whether the discrete critic reads the non-zero features: the MLP one as the policy's
+    first ``layer`` does, the paper's linear one as ``agent.sparse_critic`` says."""
+    return layer == "sparse" if a.critic_hidden else sparse_critic_for(a.sparse_critic, layer)
 
 
 def require_index(cfg, env, needed: bool) -> None:
@@ -87,9 +89,8 @@ def require_index(cfg, env, needed: bool) -> None:
 def discrete_critic(a, env, obs_dim: int, layer: str) -> TensorDictModule:
     """The task critic of a discrete world's actor-critic agent: the MLP one reads the
     features as the policy does, the paper's linear one as ``agent.sparse_critic`` says."""
-    if a.critic_hidden:
-        return _critic(a, env, obs_dim, RunningNorm(obs_dim, enabled=False), layer == "sparse")
-    return _critic(a, env, obs_dim, None, sparse_critic_for(a.sparse_critic, layer))
+    norm = RunningNorm(obs_dim, enabled=False) if a.critic_hidden else None
+    return _critic(a, env, obs_dim, norm, critic_reads_index(a, layer))
 
 
 def _critic(a, env, obs_dim: int, norm: RunningNorm, sparse: bool) -> TensorDictModule:
