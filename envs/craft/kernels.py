@@ -50,13 +50,13 @@ if HAVE_NUMBA:
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _observe_rows(
         lo, hi, obs, spare, has_spare, rows, grid, pos, dirs, inv, coarse_block, ring_feat,
-        window, n_interior, n_kinds, inv_at, has_index, index, value, index_spare, value_spare,
-        has_dense, obs_dim,
+        ring_kinds, window, n_interior, n_kinds, inv_at, has_index, index, value, index_spare,
+        value_spare, has_dense, obs_dim,
     ):  # fmt: skip
         K = n_kinds
         coarse_at = 25 * K
-        # _row_index's scratch: per coarse block, its kinds as bits in words of 32
-        kinds = np.zeros((25, (K + 31) // 32), dtype=np.int64)
+        # _row_index's scratch: per coarse block, its kinds as bits in words of 64
+        kinds = np.zeros(25 * ((K + 64) // 64), dtype=np.int64)
         # without the dense output (has_dense false) the non-zeros come straight from the state
         # (no 4 KB row to zero and fill, nor its spare); one cell converts an inventory count
         # to the observation's dtype, as the dense row would hold it
@@ -87,7 +87,7 @@ if HAVE_NUMBA:
                 o = cell
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
                 m = _row_index(
-                    o, index[i], value[i], r, a, grid, dirs, inv, coarse_block, ring_feat,
+                    o, index[i], value[i], r, a, grid, dirs, inv, coarse_block, ring_kinds,
                     window, n_interior, K, inv_at, kinds, has_dense,
                 )  # fmt: skip
                 index[i, m:] = 0
@@ -96,46 +96,48 @@ if HAVE_NUMBA:
                     index_spare[i, :] = index[i]
                     value_spare[i, :] = value[i]
 
-    # bit index of a power of two below 2**32: _DEBRUIJN[((low * 0x077CB531) % 2**32) >> 27]
-    _DEBRUIJN = np.array([0, 1, 28, 2, 29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4, 8, 31, 27, 13,
-                          23, 21, 19, 16, 7, 26, 12, 18, 6, 11, 5, 10, 9], dtype=np.int64)  # fmt: skip
+    # bit index of a power of two (a 64-bit word with one bit set) by a de Bruijn product:
+    # _DEBRUIJN[((low * _DEBRUIJN_MUL) >> 58) & 63]
+    _DEBRUIJN_MUL = 0x03F79D71B4CB0A89
+    _DEBRUIJN = np.zeros(64, dtype=np.int64)
+    _DEBRUIJN[[((1 << k) * _DEBRUIJN_MUL) % 2**64 >> 58 for k in range(64)]] = np.arange(64)
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _row_index(
-        o, index, value, r, a, grid, dirs, inv, coarse_block, ring_feat, window, n_interior, K,
+        o, index, value, r, a, grid, dirs, inv, coarse_block, ring_kinds, window, n_interior, K,
         inv_at, kinds, has_dense,
     ):  # fmt: skip
         """Writes the non-zero columns of the filled row ``o`` (with ``has_dense``; else of the
         row the state would fill, ``o`` one cell of its dtype) in ascending order, and their
         values; returns how many. The column ranges come in order: local view, coarse view,
         inventory, facing. The local view's columns rise with the window slot; the coarse
-        view's kinds are collected as bit masks per block (``kinds``, scratch: 32 kinds a
-        word), then read out block by block, lowest kind first (the lowest set bit's index by
-        a de Bruijn product): ascending, each column once, without a sort."""
+        view's kinds are collected as bit masks per block (``kinds``, scratch: 64 kinds a word,
+        the border ring's bits from ``ring_kinds``), then read out block by block, lowest kind
+        first: ascending, each column once, without a sort. Branch-free where the data decide:
+        an empty cell (kind ``K``) writes its column and does not count it (the next write
+        replaces it), and sets bit ``K``, cleared before the read-out."""
+        nw = (K + 64) // 64  # words per block: the kinds and the empty kind's bit
+        gr, cb, win, rk = grid[r], coarse_block[a], window[a], ring_kinds[a]
         m = 0
-        for w in range(window.shape[1]):
-            g = grid[r, window[a, w]]
-            if g < K:
-                index[m] = w * K + g
-                m += 1
-        coarse_at = 25 * K
-        kinds[:] = 0
+        for w in range(win.shape[0]):
+            g = gr[win[w]]
+            index[m] = w * K + g
+            m += g < K
+        for j in range(25 * nw):
+            kinds[j] = rk[j]
         for c in range(n_interior):
-            g = grid[r, c]
-            if g < K:
-                kinds[coarse_block[a, c], g >> 5] |= 1 << (g & 31)
-        for j in range(ring_feat.shape[1]):
-            f = ring_feat[a, j] - coarse_at
-            b = f // K
-            g = f - b * K
-            kinds[b, g >> 5] |= 1 << (g & 31)
+            g = gr[c]
+            kinds[cb[c] * nw + (g >> 6)] |= np.int64(1) << (g & 63)
+        empty_word, empty_bit = K >> 6, np.int64(1) << (K & 63)
+        coarse_at = 25 * K
         for b in range(25):
-            for word in range(kinds.shape[1]):
-                bits = kinds[b, word]
-                base = coarse_at + b * K + 32 * word
+            kinds[b * nw + empty_word] &= ~empty_bit
+            for word in range(nw):
+                bits = kinds[b * nw + word]
+                base = coarse_at + b * K + 64 * word
                 while bits:
-                    low = bits & -bits  # < 2**32: the product below stays in int64
-                    index[m] = base + _DEBRUIJN[((low * 0x077CB531) & 0xFFFFFFFF) >> 27]
+                    low = bits & -bits
+                    index[m] = base + _DEBRUIJN[((low * _DEBRUIJN_MUL) >> 58) & 63]
                     m += 1
                     bits ^= low
         if not has_dense:  # no row to read them from: the views' and the ring's are ones
@@ -147,10 +149,9 @@ if HAVE_NUMBA:
             else:  # the count as the row would hold it (o: one cell of the row's dtype)
                 o[0] = inv[r, k]
                 x = o[0]
-            if x != 0:
-                index[m] = inv_at + k
-                value[m] = x
-                m += 1
+            index[m] = inv_at + k
+            value[m] = x
+            m += x != 0
         index[m] = inv_at + K + dirs[r]
         value[m] = 1
         m += 1
@@ -233,7 +234,8 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
         _run(
             _observe_rows, n, dense.numpy(), dense_copy.numpy(), spare,
             rows.numpy(), env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
-            env._coarse_block.numpy(), env._ring_feat.numpy(), env._window.numpy(),
+            env._coarse_block.numpy(), env._ring_feat.numpy(), env._ring_kinds.numpy(),
+            env._window.numpy(),
             env.n_interior, env.n_kinds, env._inv_at, env.emit_index, index, value, index_copy,
             value_copy, env.dense, env.obs_dim,
         )  # fmt: skip

@@ -119,6 +119,15 @@ def build_tables(env) -> None:
     env._ring_feat = torch.stack(
         [torch.cat([f, f[:1].expand(width - len(f))]) for f in ring_feat]
     ).to(dev)
+    # the kernels' form of the ring: per agent cell and coarse block, its kinds as bits in
+    # words of 64 (a sum of distinct powers of two is their OR; bit 63 wraps as it should)
+    nw = (K + 64) // 64
+    hit = torch.zeros(CELLS, 25 * K, dtype=torch.bool)
+    hit.scatter_(1, env._ring_feat.cpu() - 25 * K, True)
+    bits = torch.zeros(CELLS, 25, nw * 64, dtype=torch.long)
+    bits[:, :, :K] = hit.view(CELLS, 25, K).long()
+    bits = (bits.view(CELLS, 25, nw, 64) << torch.arange(64)).sum(-1)
+    env._ring_kinds = bits.view(CELLS, 25 * nw).contiguous().to(dev)
     # the 25 cells of the local window of each agent cell (CELLS where off the grid)
     off = torch.arange(25)[None, :]
     env._window = ids(cx + off // 5 - 2, cy + off % 5 - 2).to(dev)

@@ -62,8 +62,8 @@ def test_index_and_value_reproduce_the_observation(backend: str):
 
 
 def many_kinds_rules(extra: int) -> dict:
-    """The paper's rules with ``extra`` more grabbable kinds (past 32 kinds: the kernel's
-    coarse view keeps its kinds in words of 32 bits)."""
+    """The paper's rules with ``extra`` more grabbable kinds (past 63 kinds: the kernel's
+    coarse view keeps a block's kinds and the empty kind's bit in words of 64 bits)."""
     data = yaml.safe_load((Path(craft_rules.__file__).parent.parent / "data" / "craft.yaml")
                           .read_text())  # fmt: skip
     data["kinds"] = [*data["kinds"], *(f"ore_{i}" for i in range(extra))]
@@ -102,8 +102,9 @@ def test_a_grid_packed_full_stays_within_the_width(backend: str):
     assert int(nnz.min()) > env.index_width - 30  # a tight case, not an empty one
 
 
-@pytest.mark.parametrize("extra", [12, 13, 30])  # 32, 33 and 50 kinds
-def test_more_than_32_kinds_index_alike_on_both_backends(extra: int):
+# 32 kinds; 63 (the empty kind's bit is a word's sign bit); 64 and 80 (two words a block)
+@pytest.mark.parametrize("extra", [12, 43, 44, 60])
+def test_many_kinds_index_alike_on_both_backends(extra: int):
     envs = [CraftEnv(batch_size=[2], seed=0, backend=be, emit_index=True,
                      rules=many_kinds_rules(extra)) for be in BACKENDS]  # fmt: skip
     assert envs[0].n_kinds == 20 + extra
@@ -112,7 +113,7 @@ def test_more_than_32_kinds_index_alike_on_both_backends(extra: int):
         check_index(env, td)
         K = env.n_kinds
         coarse = td["observation"][:, 25 * K : 50 * K].nonzero()[:, 1]
-        assert (coarse % K >= 32).any() == (K > 32)  # kinds past the first word are seen
+        assert (coarse % K >= min(K - 1, 64)).any()  # the top kinds, past the first word too
     for k in KEYS:
         assert torch.equal(tds[0][k], tds[-1][k]), k
 
