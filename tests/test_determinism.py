@@ -1,6 +1,7 @@
 """What the README promises about reproducibility: on the CPU, the same seed gives the same
-tensors bit for bit; the worlds' results do not depend on the thread count; training does (its
-float sums are split over the threads), so it is reproducible at a fixed thread count."""
+tensors bit for bit; the worlds' results do not depend on the thread count; training in general
+does (float sums split over the threads), so it is reproducible at a fixed thread count; the
+improved recipe on the crafting world does not (its ``threads: 1`` default is for speed only)."""
 
 from __future__ import annotations
 
@@ -48,4 +49,13 @@ def test_training_twice_with_the_same_seed_and_threads_gives_the_same_parameters
         t = Trainer(cfg)
         t.train()
         runs.append(lock.digest({"policy": t.policy.state_dict(), "critic": t.critic.state_dict()}))
+    assert runs[0] == runs[1]
+
+
+def test_the_improved_recipe_on_crafting_trains_alike_on_one_and_two_threads():
+    # at its full shapes (1024 worlds, 16-step slices, minibatches of 4096): if this fails,
+    # the recipe's threads=1 default changes what it learns, not only its speed
+    base = ["recipe=fast", "collector.max_updates=4", "logger=none", "checkpoint.every=0",
+            "eval.every=0", "collector.max_minutes=null"]  # fmt: skip
+    runs = [lock.digest(lock._train([*base, f"threads={n}"])) for n in (1, 2)]
     assert runs[0] == runs[1]

@@ -17,5 +17,6 @@ collector:
   max_minutes: 30           # `make train` is bounded; override with collector.max_minutes=null
 eval:
   every: 50
+threads: 1                  # one torch thread: faster than two on two cores (docs/experiments.md)
 
 recipe: fast
