@@ -51,7 +51,7 @@ if HAVE_NUMBA:
     def _observe_rows(
         lo, hi, obs, spare, has_spare, rows, grid, pos, dirs, inv, coarse_block, ring_feat,
         ring_kinds, window, n_interior, n_kinds, inv_at, has_index, index, value, index_spare,
-        value_spare, has_dense, obs_dim,
+        value_spare, has_dense,
     ):  # fmt: skip
         K = n_kinds
         coarse_at = 25 * K
@@ -237,7 +237,7 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
             env._coarse_block.numpy(), env._ring_feat.numpy(), env._ring_kinds.numpy(),
             env._window.numpy(),
             env.n_interior, env.n_kinds, env._inv_at, env.emit_index, index, value, index_copy,
-            value_copy, env.dense, env.obs_dim,
+            value_copy, env.dense,
         )  # fmt: skip
     return (out, copy) if spare else out
 
