@@ -194,25 +194,27 @@ class SketchActorCriticLoss(LossModule):
         dist = self.actor_network.get_dist(tensordict)
         return dist.log_prob(tensordict.get(self.tensor_keys.action)), dist.entropy()
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        keys = self.tensor_keys
-        advantage = tensordict.get(keys.advantage, None)
-        if advantage is None:
-            with torch.no_grad():
-                self.value_estimator(tensordict)
-            advantage = tensordict.get(keys.advantage)
-        value_target = tensordict.get(keys.value_target)
-        force = tensordict.get(keys.force_stop, None)
+    def _mask(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The trained samples (all but forced STOPs) and their number (at least 1)."""
+        advantage = tensordict.get(self.tensor_keys.advantage)
+        force = tensordict.get(self.tensor_keys.force_stop, None)
         mask = torch.ones(advantage.shape[:-1], dtype=torch.bool, device=advantage.device)
         if force is not None:
             mask = ~force.reshape(mask.shape)
-        n = mask.sum().clamp_min(1)
+        return mask, mask.sum().clamp_min(1)
+
+    def actor_terms(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The policy's terms (eq. 2 and the entropy bonus) and their diagnostics, from a
+        batch that holds its advantages. Reads only the actor's parameters, so its backward
+        can run beside :meth:`critic_terms`' (the trainer's ``loss.critic_thread``)."""
+        keys = self.tensor_keys
+        mask, n = self._mask(tensordict)
 
         def mean(x: torch.Tensor) -> torch.Tensor:
             return (x.reshape(mask.shape) * mask).sum() / n
 
         log_prob, entropy = self._log_prob_and_entropy(tensordict)
-        adv = advantage.detach().reshape(log_prob.shape)
+        adv = tensordict.get(keys.advantage).detach().reshape(log_prob.shape)
         if self.normalize_advantage and n > 1:  # standardized over the trained samples
             m = mean(adv)
             std = mean((adv - m).pow(2)).sqrt()
@@ -224,16 +226,34 @@ class SketchActorCriticLoss(LossModule):
             clipped = ratio.clamp(1 - self.clip_epsilon, 1 + self.clip_epsilon)
             loss_actor = -mean(torch.minimum(ratio * adv, clipped * adv))
         entropy = mean(entropy)
+        return {
+            "loss_actor": loss_actor,
+            "loss_entropy": -self.entropy_coef * entropy,
+            "entropy": entropy.detach(),
+            "advantage_mean": mean(adv).detach(),
+            "n_trained": n.detach().float(),
+        }
+
+    def critic_terms(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The critic's term (eq. 3), from a batch that holds its value targets; reads only
+        the critic's parameters."""
+        keys = self.tensor_keys
+        mask, n = self._mask(tensordict)
         value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
-        loss_critic = self.critic_coef * mean((value - value_target.detach()).pow(2))  # eq. 3
+        err = (value - tensordict.get(keys.value_target).detach()).pow(2)
+        return {"loss_critic": self.critic_coef * ((err.reshape(mask.shape) * mask).sum() / n)}
+
+    @staticmethod
+    def merge_terms(actor: dict, critic: dict) -> TensorDict:
+        """:meth:`forward`'s output from the two parts (its keys in its order)."""
         return TensorDict(
-            {
-                "loss_actor": loss_actor,
-                "loss_critic": loss_critic,
-                "loss_entropy": -self.entropy_coef * entropy,
-                "entropy": entropy.detach(),
-                "advantage_mean": mean(adv).detach(),
-                "n_trained": n.detach().float(),
-            },
+            {"loss_actor": actor["loss_actor"], "loss_critic": critic["loss_critic"],
+             **{k: v for k, v in actor.items() if k != "loss_actor"}},
             batch_size=[],
-        )
+        )  # fmt: skip
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        if tensordict.get(self.tensor_keys.advantage, None) is None:
+            with torch.no_grad():
+                self.value_estimator(tensordict)
+        return self.merge_terms(self.actor_terms(tensordict), self.critic_terms(tensordict))

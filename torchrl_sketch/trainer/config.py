@@ -242,6 +242,9 @@ class LossConfig:
     normalize_advantage: bool = False
     epochs: int = 1  # passes over each batch
     minibatches: int = 1  # minibatches per pass
+    # the critic's forward and backward in a second thread beside the actor's: the same
+    # gradients (disjoint parameters), faster on two cores with threads=1
+    critic_thread: bool = False
 
 
 @dataclass

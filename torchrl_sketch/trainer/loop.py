@@ -34,6 +34,7 @@ from torchrl_sketch.trainer.builders import (
 )
 from torchrl_sketch.trainer.calls import TrainingCalls
 from torchrl_sketch.trainer.checks import check_device, check_modes, check_recipe, check_sizes
+from torchrl_sketch.trainer.config import ConfigError
 from torchrl_sketch.trainer.distributed import DistributedCollector
 from torchrl_sketch.trainer.evaluate import (
     evaluate,
@@ -41,6 +42,7 @@ from torchrl_sketch.trainer.evaluate import (
     final_episodes,
     final_minutes,
 )
+from torchrl_sketch.trainer.helper import Helper, backward_in_two_threads
 from torchrl_sketch.trainer.logging import (
     close_logger,
     log_config,
@@ -133,8 +135,24 @@ class Trainer(TrainingCalls):
                                         exclude=self.unread_entries)  # fmt: skip
         if cfg.collector.overlap_values:
             self._values_in_collector()
+        # loss.critic_thread: the thread of the critic's half of each minibatch's loss
+        self.helper = self._critic_thread() if cfg.loss.critic_thread else None
         self.warm_start_info: dict[str, Any] | None = None
         self._start_from(cfg.checkpoint)
+
+    def _critic_thread(self) -> Helper:
+        """``loss.critic_thread``: the helper thread of the critic's half of each loss."""
+        if (
+            not isinstance(self.loss, SketchActorCriticLoss)
+            or self.critic is None
+            or (self.learner is not None)
+        ):
+            raise ConfigError(
+                f"loss.critic_thread=true needs the on-policy sketch actor-critic loss with a "
+                f"critic (separate actor and critic terms); agent {self.cfg.agent.name!r} "
+                f"brings {type(self.loss).__name__}"
+            )
+        return Helper("sketch-critic")
 
     def _values_in_collector(self) -> None:
         """``collector.overlap_values``: the collecting thread estimates each batch's values."""
@@ -217,10 +235,13 @@ class Trainer(TrainingCalls):
             for chunk in order.chunk(minibatches):
                 # index_select copies whole rows (``flat[chunk]`` gathers element by element)
                 mb = flat.apply(lambda v, c=chunk: v.index_select(0, c), batch_size=[chunk.numel()])
-                out = self.loss(mb)
-                total = self.check_finite(out)
                 self.optim.zero_grad(set_to_none=True)
-                total.backward()
+                if self.helper is not None:  # the same gradients, on two cores
+                    out = backward_in_two_threads(self.loss, mb, self.helper)
+                    self.check_finite(out)
+                else:
+                    out = self.loss(mb)
+                    self.check_finite(out).backward()
                 if self.cfg.optim.rescale == "squared_norm":  # the authors' g * min(1, 1/|g|^2)
                     grad_norm = rescale_by_squared_norm_(self.params).sqrt()
                 else:
@@ -333,6 +354,9 @@ class Trainer(TrainingCalls):
         collectors hold nothing to release (TorchRL's would close the env)."""
         if isinstance(self.collector, (DistributedCollector, OverlapCollector)):
             self.collector.shutdown()
+        if self.helper is not None:
+            self.helper.close()
+            self.helper = None
 
     def best(self) -> dict[str, Any] | None:
         """The evaluation of highest mean completion so far (the paper reports the Q
