@@ -10,7 +10,12 @@ amortised over ``eval.every`` updates. Each thread count runs in its own process
 
 Usage:
     python benchmarks/train_profile.py [--updates 30] [--threads 1,2] [--overlap]
-        [--overlap-values] [overrides ...]
+        [--overlap-values] [--single-learner] [overrides ...]
+
+With ``loss.critic_thread`` (on in the recipe for the actor-critic agents) the loss's forward
+and backward run in two threads at once and are one part, "loss, actor ‖ critic threads";
+``--single-learner`` also runs each thread count with ``loss.critic_thread=false`` (the whole
+loss in one thread, its forward and backward timed apart) and prints the ratio.
 
 ``--overlap`` also runs the same updates with ``collector.overlap=true`` (collection in a second
 thread beside the learner; its parts overlap, so only its end-to-end rate is printed, with the
@@ -37,7 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PARTS = (
     "world", "sketch layer", "step_and_maybe_reset rest", "policy (collection)",
     "collector rest", "curriculum", "value estimation", "loss forward", "loss backward",
-    "optimizer", "update rest", "logging", "evaluation (amortised)",
+    "loss, actor ‖ critic threads", "optimizer", "update rest", "logging", "evaluation (amortised)",
 )  # fmt: skip
 
 
@@ -116,7 +121,11 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
 
     trainer._update = timed_update
     backward, log_scalars = torch.autograd.backward, loop.log_scalars
-    t.wrap(torch.autograd, "backward", "loss backward")  # Tensor.backward calls it
+    two = loop.backward_in_two_threads
+    if trainer.helper is not None:  # loss.critic_thread: forward and backward in two threads
+        t.wrap(loop, "backward_in_two_threads", "loss, actor ‖ critic threads")
+    else:
+        t.wrap(torch.autograd, "backward", "loss backward")  # Tensor.backward calls it
     t.wrap(loop, "log_scalars", "logging")
     try:
         start = time.perf_counter()
@@ -125,6 +134,7 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
     finally:
         torch.autograd.backward = backward
         loop.log_scalars = log_scalars
+        loop.backward_in_two_threads = two
     t.phase = "eval"
     start = time.perf_counter()
     trainer.evaluate()
@@ -145,12 +155,13 @@ def profile(updates: int, threads: int, overrides: list[str], eval_every: int = 
         "value estimation": s.get("value estimation", 0.0),
         "loss forward": s.get("loss forward", 0.0),
         "loss backward": s.get("loss backward", 0.0),
+        "loss, actor ‖ critic threads": s.get("loss, actor ‖ critic threads", 0.0),
         "optimizer": s.get("optimizer", 0.0),
         "logging": s.get("logging", 0.0),
     }
-    parts["update rest"] = update_total - sum(
-        parts[k] for k in ("value estimation", "loss forward", "loss backward", "optimizer")
-    )
+    parts["update rest"] = update_total - sum(parts[k] for k in (
+        "value estimation", "loss forward", "loss backward", "loss, actor ‖ critic threads",
+        "optimizer"))  # fmt: skip
     collect = wall - update_total - parts["curriculum"] - parts["logging"]
     parts["collector rest"] = collect - env_total - parts["policy (collection)"]
     parts["evaluation (amortised)"] = evaluation / eval_every * updates  # one per eval_every
@@ -200,6 +211,11 @@ def main(argv: list[str] | None = None) -> dict:
         action="store_true",
         help="also time collector.overlap=true collector.overlap_values=true",
     )
+    p.add_argument(
+        "--single-learner",
+        action="store_true",
+        help="also time loss.critic_thread=false (the whole loss in one thread) for a ratio",
+    )
     p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--child-overlap", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--child-values", action="store_true", help=argparse.SUPPRESS)
@@ -226,11 +242,15 @@ def main(argv: list[str] | None = None) -> dict:
 
     for n in [int(x) for x in args.threads.split(",")]:
         results.append(child(n))
+        if args.single_learner:  # the baseline: the whole loss in one thread
+            results.append({**child(n, "loss.critic_thread=false"), "label": ", one-thread loss"})
         if args.overlap:  # the same sitting, right after the synchronous run
             overlaps.append(child(n, "--child-overlap"))
         if args.overlap_values:
             overlaps.append(child(n, "--child-overlap", "--child-values"))
-    head = "| part | " + " | ".join(f"{r['threads']} thread(s): µs/step (share)" for r in results)
+    head = "| part | " + " | ".join(
+        f"{r['threads']} thread(s){r.get('label', '')}: µs/step (share)" for r in results
+    )
     print(head + " |")
     print("|---|" + "---|" * len(results))
     for part in PARTS:
@@ -243,11 +263,18 @@ def main(argv: list[str] | None = None) -> dict:
     totals = [f"{1e6 * sum(r['parts'].values()) / r['frames']:.2f}" for r in results]
     print("| total | " + " | ".join(totals) + " |")
     for r in results:
-        print(f"{r['threads']} thread(s): {r['frames']:,} env steps in {r['wall']:.1f} s, "
+        print(f"{r['threads']} thread(s){r.get('label', '')}: {r['frames']:,} env steps in "
+              f"{r['wall']:.1f} s, "
               f"{r['frames'] / r['wall']:,.0f} env steps/s end to end (evaluation: "
               f"{r['evaluation']:.1f} s each, every {r['eval_every']} updates)")  # fmt: skip
+    for r in results:
+        if r.get("label"):
+            base = next(x for x in results if x["threads"] == r["threads"] and not x.get("label"))
+            print(f"{r['threads']} thread(s): the critic's thread {base['frames'] / base['wall']:,.0f}"
+                  f" | one-thread loss {r['frames'] / r['wall']:,.0f} env steps/s: "
+                  f"{(base['frames'] / base['wall']) / (r['frames'] / r['wall']):.2f}x")  # fmt: skip
     for o in overlaps:
-        r = next(x for x in results if x["threads"] == o["threads"])
+        r = next(x for x in results if x["threads"] == o["threads"] and not x.get("label"))
         rate, sync = o["frames"] / o["wall"], r["frames"] / r["wall"]
         mode = "collector.overlap=true" + (" overlap_values=true" if o["values"] else "")
         print(f"{o['threads']} thread(s), {mode}: {rate:,.0f} env steps/s end "
@@ -257,9 +284,10 @@ def main(argv: list[str] | None = None) -> dict:
     after = machine_reference()
     print("before the runs, " + reference_line(before))
     print("after the runs,  " + reference_line(after))
-    rates = [f"{r['frames'] / r['wall']:,.0f}" for r in results]
+    main_runs = [r for r in results if not r.get("label")]
+    rates = [f"{r['frames'] / r['wall']:,.0f}" for r in main_runs]
     print("train_profile: " + ", ".join(f"{rate} env steps/s end to end with {r['threads']} "
-                                        f"thread(s)" for rate, r in zip(rates, results)))  # fmt: skip
+                                        f"thread(s)" for rate, r in zip(rates, main_runs)))  # fmt: skip
     return {"results": results, "overlap": overlaps, "machine": [before, after]}
 
 
