@@ -112,3 +112,18 @@ def test_shutdown_stops_the_helper_thread():
     t.train()
     t.shutdown()
     assert t.helper is None and not thread.is_alive()
+
+
+def test_a_run_saved_without_it_resumes_with_it_exactly(tmp_path):
+    # a checkpoint of the improved recipe from before the setting existed resumes under it
+    whole = Trainer(_cfg(*SMALL, "loss.critic_thread=false"))
+    whole.train()
+    first = Trainer(_cfg(*SMALL, "collector.max_updates=2", "loss.critic_thread=false",
+                         "checkpoint.every=2"), run_dir=tmp_path)  # fmt: skip
+    first.train()
+    # resume=auto (a sweep's job) refuses a changed config, but this is a change of speed only
+    again = Trainer(_cfg(*SMALL, "checkpoint.resume=auto"), run_dir=tmp_path)
+    assert again.helper is not None and again.updates == 2
+    again.train()
+    assert lock.digest(again.policy.state_dict()) == lock.digest(whole.policy.state_dict())
+    assert lock.digest(again.critic.state_dict()) == lock.digest(whole.critic.state_dict())

@@ -97,11 +97,12 @@ def trainer_state(trainer) -> dict[str, Any]:
 # shorter one), the thread counts (the cliff's physics is a pure function of state and action
 # whatever its threads), how often it saves, how often it evaluates (an evaluation runs on
 # its own worlds under a forked RNG: training is the same without it), logging, the final
-# evaluation's size, the Ray cluster's address
+# evaluation's size, the Ray cluster's address, the critic's thread (the same gradients)
 RESUMABLE_CHANGES = ("checkpoint.resume", "checkpoint.every", "collector.max_minutes",
                      "collector.max_updates", "collector.max_frames", "collector.max_episodes",
                      "threads", "env.n_threads", "logger", "eval.every", "eval.final_minutes",
-                     "eval.final_episodes_per_task", "collector.ray_address")  # fmt: skip
+                     "eval.final_episodes_per_task", "collector.ray_address",
+                     "loss.critic_thread")  # fmt: skip
 
 
 def config_differences(old_config: Mapping[str, Any], cfg) -> list[str]:
