@@ -203,6 +203,11 @@ class SketchActorCriticLoss(LossModule):
             mask = ~force.reshape(mask.shape)
         return mask, mask.sum().clamp_min(1)
 
+    @staticmethod
+    def _masked_mean(x: torch.Tensor, mask: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
+        """The mean of ``x`` over the trained samples of :meth:`_mask`."""
+        return (x.reshape(mask.shape) * mask).sum() / n
+
     def actor_terms(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
         """The policy's terms (eq. 2 and the entropy bonus) and their diagnostics, from a
         batch that holds its advantages. Reads only the actor's parameters, so its backward
@@ -211,7 +216,7 @@ class SketchActorCriticLoss(LossModule):
         mask, n = self._mask(tensordict)
 
         def mean(x: torch.Tensor) -> torch.Tensor:
-            return (x.reshape(mask.shape) * mask).sum() / n
+            return self._masked_mean(x, mask, n)
 
         log_prob, entropy = self._log_prob_and_entropy(tensordict)
         adv = tensordict.get(keys.advantage).detach().reshape(log_prob.shape)
@@ -241,7 +246,7 @@ class SketchActorCriticLoss(LossModule):
         mask, n = self._mask(tensordict)
         value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
         err = (value - tensordict.get(keys.value_target).detach()).pow(2)
-        return {"loss_critic": self.critic_coef * ((err.reshape(mask.shape) * mask).sum() / n)}
+        return {"loss_critic": self.critic_coef * self._masked_mean(err, mask, n)}  # eq. 3
 
     @staticmethod
     def merge_terms(actor: dict, critic: dict) -> TensorDict:
