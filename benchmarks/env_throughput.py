@@ -8,7 +8,9 @@ one-env world of :mod:`torchrl_sketch.envs.reference`, run on one core.
 Usage:
     python benchmarks/env_throughput.py [--env craft] [--batches 1 64 1024 4096 16384] [--seconds 2]
 
-The last line reads ``craft: <N> steps/s at batch 4096, <R>x the scalar reference``.
+The last line reads ``craft: <N> steps/s at batch 4096 (float32, <threads>, median), <R>x the
+scalar reference``: the best thread setting of the thread table (1 thread, 2 torch threads, or
+the world's kernels on 2 threads while torch keeps 1).
 ``--env cliff`` compares the MuJoCo world with a single-threaded Python loop of ``mj_step``
 over the same model and paths, and ends ``cliff: <N> env steps/s at batch <B>, <R>x the
 single-threaded loop`` (``--rounds``: best of how many interleaved rounds).
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import statistics
 import time
 
 os.environ.setdefault(
@@ -33,10 +36,15 @@ from torchrl_sketch.perf import tune_malloc  # noqa: E402
 
 
 def make_craft(
-    batch: int, sketch: bool, obs_dtype=torch.float32, emit_index: bool = False, dense: bool = True
+    batch: int,
+    sketch: bool,
+    obs_dtype=torch.float32,
+    emit_index: bool = False,
+    dense: bool = True,
+    n_threads: int | None = None,
 ):
     world = CraftEnv(batch_size=[batch], seed=0, obs_dtype=obs_dtype, emit_index=emit_index,
-                     dense=dense)  # fmt: skip
+                     dense=dense, n_threads=n_threads)  # fmt: skip
     return SketchEnv(world) if sketch else world
 
 
@@ -130,46 +138,73 @@ def grid_world_table(args, name: str, make, scalar_rate_fn) -> tuple[float, floa
     return ref, batch_table(make, ref, args)
 
 
-def headline_line(name: str, headline: float, ref: float) -> str:
-    return (
-        f"{name}: {headline:,.0f} steps/s at batch 4096, {headline / ref:.0f}x the scalar reference"
-    )
+def headline_line(name: str, headline: float, ref: float, how: str | None = None) -> str:
+    at = "at batch 4096" if how is None else f"at batch 4096 ({how})"
+    return f"{name}: {headline:,.0f} steps/s {at}, {headline / ref:.0f}x the scalar reference"
 
 
-def thread_table(seconds: float) -> None:
+THREAD_SETTINGS = {  # name: (torch intra-op threads, the world's kernel threads)
+    "1 thread": (1, None),
+    "2 torch threads": (2, None),  # the kernels follow torch's count
+    "1 torch + 2 kernel threads": (1, 2),  # CraftEnv(n_threads=2)
+}
+
+
+def thread_table(seconds: float = 0.25, rounds: int = 12) -> dict[str, dict[str, float]]:
     """Batch 4096 through ``step_and_maybe_reset`` on 1 and on 2 threads: float32 and uint8
     observations, uint8 with the emitted non-zeros, and the non-zeros alone (``dense=False``:
-    what the trainer's sparse agents get)."""
+    what the trainer's sparse agents get). Two threads two ways: torch's intra-op threads
+    (the kernels follow them), and the world's kernels on two while torch keeps one
+    (``CraftEnv(n_threads=2)``: the step's small tensor ops then wake no second thread).
+
+    This class of machine drifts by a third within seconds, so each form runs ``rounds``
+    rounds of ``seconds`` per setting, the settings interleaved within a round; the table
+    shows each setting's median rate and the median of its per-round ratio to one thread.
+    Returns form -> setting -> median rate."""
     forms = {"float32": {"obs_dtype": torch.float32}, "uint8": {"obs_dtype": torch.uint8},
              "uint8 + emit_index": {"obs_dtype": torch.uint8, "emit_index": True},
              "emit_index, dense=False": {"emit_index": True, "dense": False}}  # fmt: skip
+    names = list(THREAD_SETTINGS)
     old = torch.get_num_threads()
-    print("| batch 4096 | 1 thread | 2 threads | 2 / 1 |")
-    print("|---|---|---|---|")
+    print(
+        f"batch 4096, steps/s, median of {rounds} interleaved rounds of {seconds:g} s "
+        "(ratio: median of the rounds' ratios to 1 thread)"
+    )
+    print("| form | 1 thread | 2 torch threads | ratio | 1 torch + 2 kernel threads | ratio |")
+    print("|---|---|---|---|---|---|")
+    table: dict[str, dict[str, float]] = {}
     try:
-        for name, kwargs in forms.items():
-            rates = []
-            for threads in (1, 2):
-                torch.set_num_threads(threads)
-                rates.append(loop_rate(make_craft(4096, False, **kwargs), seconds))
-            print(f"| {name} | {rates[0]:,.0f} | {rates[1]:,.0f} | {rates[1] / rates[0]:.2f}x |")
+        for form, kwargs in forms.items():
+            envs = {n: make_craft(4096, False, **kwargs, n_threads=THREAD_SETTINGS[n][1])
+                    for n in names}  # fmt: skip
+            rates: dict[str, list[float]] = {n: [] for n in names}
+            for _ in range(max(1, rounds)):
+                for n in names:
+                    torch.set_num_threads(THREAD_SETTINGS[n][0])
+                    rates[n].append(loop_rate(envs[n], seconds))
+            med = {n: statistics.median(r) for n, r in rates.items()}
+            ratio = {n: statistics.median(b / a for a, b in zip(rates[names[0]], rates[n]))
+                     for n in names[1:]}  # fmt: skip
+            table[form] = med
+            one, both, kern = (med[n] for n in names)
+            print(f"| {form} | {one:,.0f} | {both:,.0f} | {ratio[names[1]]:.2f}x | {kern:,.0f} | "
+                  f"{ratio[names[2]]:.2f}x |", flush=True)  # fmt: skip
     finally:
         torch.set_num_threads(old)
+    return table
 
 
 def craft_main(args) -> None:
     from torchrl_sketch.perf import machine_reference, reference_line
 
     print(reference_line(machine_reference()))
-    ref, headline = grid_world_table(args, "craft", make_craft, scalar_craft_rate)
-    if headline is not None:
-        thread_table(args.seconds)
-        u8 = loop_rate(make_craft(4096, False, torch.uint8), args.seconds)
-        print(
-            f"batch 4096 with obs_dtype=uint8 (same values, a quarter of the bytes): {u8:,.0f} steps/s"
-        )
+    ref, _ = grid_world_table(args, "craft", make_craft, scalar_craft_rate)
+    if 4096 in args.batches:
+        table = thread_table(args.thread_seconds, args.thread_rounds)
         print(reference_line(machine_reference()))
-        print(headline_line("craft", headline, ref))
+        f32 = table["float32"]
+        best = max(f32, key=f32.get)
+        print(headline_line("craft", f32[best], ref, f"float32, {best}, median"))
 
 
 def make_maze(batch: int, sketch: bool):
@@ -332,6 +367,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--rounds", type=int, default=2,
                    help="cliff: interleaved rounds, best of which is shown")  # fmt: skip
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.add_argument("--thread-rounds", type=int, default=12,
+                   help="craft's thread table: interleaved rounds, the median shown")  # fmt: skip
+    p.add_argument("--thread-seconds", type=float, default=0.25,
+                   help="craft's thread table: time per setting and round")  # fmt: skip
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -43,24 +43,27 @@ _pool = None
 _pool_pid: int | None = None
 
 
-def chunk_bounds(n: int, min_chunk: int) -> list[tuple[int, int]]:
-    """``[0, n)`` in one chunk per torch intra-op thread, each at least ``min_chunk`` long
-    (below that a chunk costs more to hand out than it saves)."""
+def chunk_bounds(n: int, min_chunk: int, threads: int | None = None) -> list[tuple[int, int]]:
+    """``[0, n)`` in one chunk per thread (``threads``; ``None``: torch's intra-op threads),
+    each at least ``min_chunk`` long (below that a chunk costs more to hand out than it saves)."""
     import torch
 
-    k = max(1, min(torch.get_num_threads(), n // max(1, min_chunk)))
+    if threads is None:
+        threads = torch.get_num_threads()
+    k = max(1, min(threads, n // max(1, min_chunk)))
     bounds = [n * i // k for i in range(k + 1)]
     return list(zip(bounds[:-1], bounds[1:]))
 
 
-def run_split(kernel, n: int, min_chunk: int, *args) -> None:
-    """Runs ``kernel(lo, hi, *args)`` over the chunks of :func:`chunk_bounds` on a small thread
-    pool (the kernels release the GIL); the calling thread takes the first chunk."""
+def run_split(kernel, n: int, min_chunk: int, *args, threads: int | None = None) -> None:
+    """Runs ``kernel(lo, hi, *args)`` over the chunks of :func:`chunk_bounds` (``threads`` of
+    them at most; ``None``: torch's intra-op threads) on a small thread pool (the kernels
+    release the GIL); the calling thread takes the first chunk."""
     import os
     from concurrent.futures import ThreadPoolExecutor
 
     global _pool, _pool_pid
-    chunks = chunk_bounds(n, min_chunk)
+    chunks = chunk_bounds(n, min_chunk, threads)
     if len(chunks) == 1:
         kernel(0, n, *args)
         return

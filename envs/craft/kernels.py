@@ -3,7 +3,8 @@
 These kernels fuse a step of :class:`~torchrl_sketch.envs.CraftEnv` into one pass per row: the
 observation row is zeroed and filled while it sits in L1, and the move/craft/grab rules touch
 only the row's own state (see ``docs/experiments_worlds.md`` for why). Rows are split in chunks over a small
-thread pool (the kernels release the GIL), one chunk per torch intra-op thread.
+thread pool (the kernels release the GIL), one chunk per thread of the world (``CraftEnv``'s
+``n_threads``; by default one per torch intra-op thread).
 
 Both kernels read the same lookup tables as the tensor code (built in
 ``tables.build_tables``), so the two paths cannot drift apart: ``tests/envs/test_craft_kernels.py``
@@ -36,13 +37,14 @@ OBS_DTYPES = (torch.float32, torch.float64, torch.uint8)
 _MIN_ROWS_PER_CHUNK = 256
 
 
-def _chunks(n: int) -> list[tuple[int, int]]:
-    return chunk_bounds(n, _MIN_ROWS_PER_CHUNK)
+def _chunks(n: int, threads: int | None = None) -> list[tuple[int, int]]:
+    return chunk_bounds(n, _MIN_ROWS_PER_CHUNK, threads)
 
 
-def _run(kernel, n: int, *args) -> None:
-    """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per torch thread."""
-    run_split(kernel, n, _MIN_ROWS_PER_CHUNK, *args)
+def _run(kernel, n: int, *args, threads: int | None = None) -> None:
+    """Runs ``kernel(lo, hi, *args)`` over ``[0, n)`` in one chunk per thread (``threads``;
+    ``None``: torch's intra-op threads)."""
+    run_split(kernel, n, _MIN_ROWS_PER_CHUNK, *args, threads=threads)
 
 
 if HAVE_NUMBA:
@@ -237,7 +239,7 @@ def observe(env, rows: torch.Tensor | None, spare: bool = False):
             env._coarse_block.numpy(), env._ring_feat.numpy(), env._ring_kinds.numpy(),
             env._window.numpy(),
             env.n_interior, env.n_kinds, env._inv_at, env.emit_index, index, value, index_copy,
-            value_copy, env.dense,
+            value_copy, env.dense, threads=env.n_threads,
         )  # fmt: skip
     return (out, copy) if spare else out
 
@@ -251,5 +253,5 @@ def advance(env, action: torch.Tensor, active: torch.Tensor | None) -> None:
         env.grid.numpy(), env.pos.numpy(), env.dir.numpy(), env.inv.numpy(),
         env._next.numpy(), env._workshop_of.numpy(), env._need.numpy(), env._delta.numpy(),
         env._tool_of.numpy(), env._consumes.numpy(), env._grabbable.numpy(),
-        len(env.rules.workshops), env.EMPTY, 4,
+        len(env.rules.workshops), env.EMPTY, 4, threads=env.n_threads,
     )  # fmt: skip

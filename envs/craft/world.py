@@ -75,6 +75,10 @@ class CraftEnv(GridViews, TaskWorld):
         dense: emit the dense ``"observation"`` (default). ``False`` (with ``emit_index``)
             emits its non-zeros alone, for agents that read nothing else: the same index and
             values, without writing 1024 features (and their spare copy) per row.
+        n_threads: threads of the compiled kernels (rows split among them: the same results
+            for any count); ``None`` (default): one per torch intra-op thread. Two kernel
+            threads while torch keeps one spare the step's small tensor ops the wake-ups of a
+            second OpenMP thread (``benchmarks/env_throughput.py`` prints the three settings).
 
     Reset input (optional): ``"_reset"`` (partial reset, only those rows change), ``"task"``
     (long ``(n,)``, the task of each resetting row), ``("layout", "grid")`` (long ``(n, 10, 10)``,
@@ -105,6 +109,7 @@ class CraftEnv(GridViews, TaskWorld):
         backend: str = "auto",
         emit_index: bool = False,
         dense: bool = True,
+        n_threads: int | None = None,
     ) -> None:
         if obs_dtype not in (
             torch.float32,
@@ -117,6 +122,14 @@ class CraftEnv(GridViews, TaskWorld):
                 f"obs_dtype={obs_dtype} unsupported; expected float32, float64, float16, bfloat16 or uint8"
             )
         self.obs_dtype = obs_dtype
+        if n_threads is not None and (
+            isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1
+        ):
+            raise ValueError(
+                f"n_threads={n_threads!r}: expected a positive int (threads of the compiled "
+                "kernels) or None (one per torch intra-op thread)"
+            )
+        self.n_threads = n_threads
         backend = self._pick_backend(backend, torch.device("cpu" if device is None else device))
         self.rules = rules if isinstance(rules, CraftRules) else load_craft_rules(rules)
         r = self.rules

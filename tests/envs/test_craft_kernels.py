@@ -112,6 +112,44 @@ def test_threaded_chunks_match_one_chunk():
         torch.set_num_threads(threads)
 
 
+@pytest.mark.parametrize("obs_dtype, emit_index, dense", [(torch.float32, False, True),
+                                                          (torch.uint8, True, True),
+                                                          (torch.float32, True, False)])  # fmt: skip
+def test_kernel_threads_apart_from_torch_threads(obs_dtype, emit_index, dense):
+    """``n_threads`` sets the kernels' chunks whatever torch's thread count; the data do not
+    depend on it (rows are split, each row computed alone)."""
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        assert len(craft_kernels._chunks(2048)) == 1
+        assert len(craft_kernels._chunks(2048, 2)) == 2
+        assert len(craft_kernels._chunks(300, 2)) == 1  # under two chunks' minimum
+        kw = {"obs_dtype": obs_dtype, "emit_index": emit_index, "dense": dense}
+        a = CraftEnv(batch_size=[2048], seed=5, backend="numba", **kw)
+        b = CraftEnv(batch_size=[2048], seed=5, backend="numba", n_threads=2, **kw)
+        calls = []
+        run = craft_kernels.run_split
+
+        def spy(kernel, n, min_chunk, *args, threads=None):
+            calls.append(threads)
+            return run(kernel, n, min_chunk, *args, threads=threads)
+
+        craft_kernels.run_split = spy
+        try:
+            step_both(a, b, 5, 30, seed=3)
+        finally:
+            craft_kernels.run_split = run
+        assert set(calls) == {None, 2}  # a's kernels followed torch, b's ran on two
+    finally:
+        torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_kernel_threads_bad_value(bad):
+    with pytest.raises(ValueError, match=rf"n_threads={bad!r}: expected a positive int"):
+        CraftEnv(batch_size=[2], n_threads=bad)
+
+
 def test_backend_choice_and_errors():
     assert CraftEnv(batch_size=[2]).backend == "numba"  # auto on the CPU
     assert CraftEnv(batch_size=[2], obs_dtype=torch.bfloat16).backend == "torch"
@@ -213,3 +251,14 @@ def test_no_spares_are_made_where_none_is_taken():
         td["action"] = torch.randint(0, 5, (B,))
         _, td = env.step_and_maybe_reset(td)
     assert base._spare_misses >= 3 and base._begin_step() is False
+
+
+def test_kernel_threads_reach_the_world_from_the_config():
+    from torchrl_sketch.trainer import make_config
+    from torchrl_sketch.trainer.builders import make_world
+
+    assert make_world(make_config({"env": {"name": "craft"}}), 2, 0).n_threads is None
+    cfg = make_config({"env": {"name": "craft", "n_threads": 2}})
+    assert make_world(cfg, 2, 0).n_threads == 2
+    with pytest.raises(ValueError, match=r"n_threads=0: expected a positive int"):
+        make_world(make_config({"env": {"name": "craft", "n_threads": 0}}), 2, 0)

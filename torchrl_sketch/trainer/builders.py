@@ -59,7 +59,7 @@ TRAINING_STARTS = ("start_yaw", "start_offset", "start_speed", "start_tail")
 
 def _world_options(env_cfg, evaluation: bool = False) -> dict[str, Any]:
     if env_cfg.name == "craft":
-        return {"backend": env_cfg.backend}
+        return {"backend": env_cfg.backend, "n_threads": env_cfg.n_threads}
     if env_cfg.name == "cliff":
         reward = CliffReward(**OmegaConf.to_container(env_cfg.reward))
         options = {**{k: env_cfg[k] for k in _CLIFF_OPTIONS}, "reward": reward}

@@ -95,7 +95,7 @@ def trainer_state(trainer) -> dict[str, Any]:
 
 # config entries a resumed run may change between calls: its budget (a longer run continues a
 # shorter one), the thread counts (the cliff's physics is a pure function of state and action
-# whatever its threads), how often it saves, how often it evaluates (an evaluation runs on
+# whatever its threads; the crafting kernels split rows), how often it saves, how often it evaluates (an evaluation runs on
 # its own worlds under a forked RNG: training is the same without it), logging, the final
 # evaluation's size, the Ray cluster's address, the critic's thread (the same gradients)
 RESUMABLE_CHANGES = ("checkpoint.resume", "checkpoint.every", "collector.max_minutes",

@@ -88,6 +88,7 @@ class CraftEnvConfig(EnvConfig):
 
     obs_dtype: str = "uint8"  # its 0/1 and count features fit a quarter of float32's bytes
     backend: str = "auto"  # auto (compiled CPU kernels where numba runs) | torch | numba
+    n_threads: int | None = None  # threads of those kernels; None: one per torch thread
 
 
 @dataclass
