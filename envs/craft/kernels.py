@@ -84,7 +84,7 @@ if HAVE_NUMBA:
                 for k in range(K):
                     o[inv_at + k] = inv[r, k]
                 if has_spare:  # the row is still in L1: a second copy costs its write only
-                    spare[i, :] = o
+                    _copy(o, spare[i])
             else:
                 o = cell
             if has_index:  # its non-zeros, in column order, then padding (index 0, value 0)
@@ -95,8 +95,16 @@ if HAVE_NUMBA:
                 index[i, m:] = 0
                 value[i, m:] = 0
                 if has_spare:
-                    index_spare[i, :] = index[i]
-                    value_spare[i, :] = value[i]
+                    _copy(index[i], index_spare[i])
+                    _copy(value[i], value_spare[i])
+
+    @numba.njit(nogil=True, cache=True, boundscheck=False)
+    def _copy(src, dst):
+        # an element loop: numba's ``dst[:] = src`` between two views of arrays it cannot
+        # prove apart copies through a temporary (an allocation and a second pass per row:
+        # the spare made a 4,096-row uint8 observe 3.6 times slower)
+        for c in range(src.shape[0]):
+            dst[c] = src[c]
 
     # bit index of a power of two (a 64-bit word with one bit set) by a de Bruijn product:
     # _DEBRUIJN[((low * _DEBRUIJN_MUL) >> 58) & 63]

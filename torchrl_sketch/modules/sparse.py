@@ -103,8 +103,9 @@ if HAVE_NUMBA:
             if not ok:
                 bad[r] = 1
                 continue
-            o = out[r, :]
-            o[:] = bias[b, :]
+            o, ob = out[r, :], bias[b, :]
+            for c in range(h):  # not ``o[:] = ob``: numba's copy between two views is generic
+                o[c] = ob[c]
             k = 0  # a zero inside adds 0 (a branch on it measured 2.5 times slower)
             while k + 4 <= m:  # four entries per pass: a quarter of the loads and stores of o
                 v0, v1, v2, v3 = value[r, k], value[r, k + 1], value[r, k + 2], value[r, k + 3]
