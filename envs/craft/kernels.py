@@ -100,9 +100,9 @@ if HAVE_NUMBA:
 
     @numba.njit(nogil=True, cache=True, boundscheck=False)
     def _copy(src, dst):
-        # an element loop: numba's ``dst[:] = src`` between two views of arrays it cannot
-        # prove apart copies through a temporary (an allocation and a second pass per row:
-        # the spare made a 4,096-row uint8 observe 3.6 times slower)
+        # an element loop, which vectorizes: numba compiles ``dst[:] = src`` between two
+        # views into a generic copy (with it the spare made a 4,096-row uint8 observe 3.6
+        # times slower; as this loop 1.6 times)
         for c in range(src.shape[0]):
             dst[c] = src[c]
 
