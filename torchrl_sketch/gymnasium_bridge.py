@@ -52,8 +52,8 @@ def make_batched(
         **options: the sketch layer's ``max_steps``, ``max_subtask_steps``, ``reward_on``
             (and for the cliff ``quit_is_failure``, ``quit_penalty``); any other option goes to
             the world's constructor (e.g. ``rules``, ``obs_dtype`` as a dtype or its name,
-            ``backend`` for craft, ``n_threads`` or ``frame_skip`` for the cliff). Defaults are
-            the layer's and the world's own.
+            ``backend`` or ``n_threads`` for craft, ``n_threads`` or ``frame_skip`` for the
+            cliff). Defaults are the layer's and the world's own.
 
     Returns:
         A :class:`SketchEnv` (a :class:`ContinuousSketchEnv` for the cliff world).
