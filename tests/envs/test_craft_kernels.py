@@ -115,7 +115,7 @@ def test_threaded_chunks_match_one_chunk():
 @pytest.mark.parametrize("obs_dtype, emit_index, dense", [(torch.float32, False, True),
                                                           (torch.uint8, True, True),
                                                           (torch.float32, True, False)])  # fmt: skip
-def test_kernel_threads_apart_from_torch_threads(obs_dtype, emit_index, dense):
+def test_kernel_threads_apart_from_torch_threads(obs_dtype, emit_index, dense, monkeypatch):
     """``n_threads`` sets the kernels' chunks whatever torch's thread count; the data do not
     depend on it (rows are split, each row computed alone)."""
     threads = torch.get_num_threads()
@@ -134,11 +134,8 @@ def test_kernel_threads_apart_from_torch_threads(obs_dtype, emit_index, dense):
             calls.append(threads)
             return run(kernel, n, min_chunk, *args, threads=threads)
 
-        craft_kernels.run_split = spy
-        try:
-            step_both(a, b, 5, 30, seed=3)
-        finally:
-            craft_kernels.run_split = run
+        monkeypatch.setattr(craft_kernels, "run_split", spy)
+        step_both(a, b, 5, 30, seed=3)
         assert set(calls) == {None, 2}  # a's kernels followed torch, b's ran on two
     finally:
         torch.set_num_threads(threads)
